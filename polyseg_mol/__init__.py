@@ -1,0 +1,16 @@
+"""polyseg_mol: the polydisperse size-segregation model of Marks, Rognon & Einav (2012)
+solved by the method of lines."""
+
+from ._errors import SceneError, SolverError
+from ._grid import Grid, SizeClasses
+from ._integrators import METHODS
+from ._limiters import LIMITERS
+from ._model import Model
+from ._result import Result
+from ._scene import Layer, Scene, builtin_scenes
+from ._solve import segregation_time, solve
+
+__version__ = "0.1.0"
+
+__all__ = ["LIMITERS", "METHODS", "Grid", "Layer", "Model", "Result", "Scene", "SceneError",
+           "SizeClasses", "SolverError", "builtin_scenes", "segregation_time", "solve"]

@@ -1,0 +1,69 @@
+"""The (z, s) grid: finite-volume cells in height and grainsize classes."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Grid:
+    """``nz`` equal finite-volume cells on ``z`` in [0, 1] (base to surface).
+
+    Attributes
+    ----------
+    nz : int
+        Number of cells.
+    dz : float
+        Cell height ``1 / nz``.
+    centres : ndarray, shape (nz,)
+        Cell centres ``(i + 1/2) dz``.
+    faces : ndarray, shape (nz + 1,)
+        Cell faces ``i dz``, walls included.
+    """
+
+    nz: int
+
+    @property
+    def dz(self) -> float:
+        return 1.0 / self.nz
+
+    @property
+    def centres(self) -> np.ndarray:
+        return (np.arange(self.nz) + 0.5) * self.dz
+
+    @property
+    def faces(self) -> np.ndarray:
+        return np.linspace(0.0, 1.0, self.nz + 1)
+
+
+@dataclass(frozen=True)
+class SizeClasses:
+    """Grainsize classes ``s_j`` with quadrature weights ``w_j``.
+
+    ``phi`` is a density in ``s``: the volume fraction of class ``j`` in a cell
+    is ``phi_j w_j``, and the partition of unity reads ``sum_j phi_j w_j = 1``.
+    Continuous bins on ``[s_min, s_max]`` have midpoints ``s_j`` and
+    ``w_j = ds``; discrete sizes (bimixtures, multicomponent mixtures, paper
+    eqs. 4.3 and 4.5) have ``w_j = 1`` so that ``phi_j`` is the volume
+    fraction ``Phi_j``.
+    """
+
+    s: np.ndarray
+    w: np.ndarray
+    discrete: bool
+
+    @classmethod
+    def bins(cls, s_min: float, s_max: float, ns: int) -> "SizeClasses":
+        edges = np.linspace(s_min, s_max, ns + 1)
+        return cls(s=0.5 * (edges[1:] + edges[:-1]), w=np.diff(edges), discrete=False)
+
+    @classmethod
+    def values(cls, values) -> "SizeClasses":
+        s = np.asarray(values, dtype=float)
+        return cls(s=s, w=np.ones_like(s), discrete=True)
+
+    @property
+    def ns(self) -> int:
+        return self.s.size

@@ -1,0 +1,27 @@
+"""Integrator adapters behind one registry of method names."""
+
+from __future__ import annotations
+
+from ._base import STAT_KEYS, Integrator, RawSolution
+from ._tvd import TVD
+
+_ADAPTERS: tuple[type[Integrator], ...] = (TVD,)
+
+METHODS: dict[str, type[Integrator]] = {name: cls for cls in _ADAPTERS for name in cls.names}
+
+METHOD_DESCRIPTIONS = {
+    "tvd": "explicit forward Euler on the limited flux (the paper's scheme, eq. 4.1)",
+    "tvd-ssprk2": "explicit SSPRK(2,2), TVD at the same step bound",
+    "tvd-ssprk3": "explicit SSPRK(3,3), TVD at the same step bound",
+}
+
+
+def get_integrator(method: str) -> type[Integrator]:
+    """The adapter class serving ``method``; a ``ValueError`` lists valid names."""
+    try:
+        return METHODS[method]
+    except (KeyError, TypeError):
+        raise ValueError(f"method: unknown method {method!r}; choose one of {', '.join(METHODS)}") from None
+
+
+__all__ = ["METHODS", "METHOD_DESCRIPTIONS", "STAT_KEYS", "Integrator", "RawSolution", "get_integrator"]

@@ -1,0 +1,148 @@
+"""The result of a run, the same for every integrator."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ._diagnostics import steady_criterion
+from ._operators import tendency
+
+
+@dataclass(frozen=True, eq=False)
+class Result:
+    """Solution of one run, time as the leading axis.
+
+    Attributes
+    ----------
+    scene : Scene
+        The scene that was solved.
+    method : str
+        Integrator name.
+    t : ndarray, shape (nt,)
+        Output times.
+    phi : ndarray, shape (nt, nz, ns)
+        Grainsize distribution (density in s; volume fraction = ``phi * weights``).
+    stats : dict
+        ``steps, rejected_steps, rhs_evals, jac_evals, linear_solves,
+        wall_time, compile_time``.
+    t_steady : float or None
+        Time at which the paper's steady criterion was met, when the run was
+        asked to stop there.
+    """
+
+    scene: object
+    model: object
+    method: str
+    t: np.ndarray
+    phi: np.ndarray
+    stats: dict
+    t_steady: float | None = None
+
+    @property
+    def z(self) -> np.ndarray:
+        """Cell centres, shape (nz,)."""
+        return self.model.grid.centres
+
+    @property
+    def s(self) -> np.ndarray:
+        """Grainsize of each class, shape (ns,)."""
+        return self.model.sizes.s
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Quadrature weight of each class (``ds`` for bins, 1 for discrete sizes)."""
+        return self.model.sizes.w
+
+    @property
+    def sbar(self) -> np.ndarray:
+        """Mean grainsize per cell, shape (nt, nz)."""
+        return self.model.mean_size(self.phi)
+
+    @property
+    def shear_rate(self) -> np.ndarray:
+        """Shear rate (eq. 2.20) at cell centres, shape (nt, nz)."""
+        return self.model.shear_rate(self.phi)
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """Downslope velocity at cell centres, shape (nt, nz)."""
+        return self.model.velocity(self.phi)
+
+    @property
+    def mass(self) -> np.ndarray:
+        """Volume of each size class over the depth, shape (nt, ns)."""
+        return self.model.mass(self.phi)
+
+    @property
+    def mass_error(self) -> np.ndarray:
+        """Largest relative change of a class's volume since t = 0, shape (nt,)."""
+        m = self.mass
+        scale = np.where(m[0] > 0, m[0], m[0].sum())
+        return np.max(np.abs(m - m[0]) / scale, axis=-1)
+
+    @property
+    def partition_error(self) -> np.ndarray:
+        """``max_z |sum_j phi_j w_j - 1|`` per output time, shape (nt,)."""
+        return np.max(np.abs(self.model.partition(self.phi) - 1.0), axis=-1)
+
+    @property
+    def steady_criterion(self) -> np.ndarray:
+        """``int int |dphi/dt| dz ds`` at each output time, from the RHS, shape (nt,)."""
+        rates = np.stack([tendency(self.model, p, np) for p in self.phi])
+        return steady_criterion(self.model, rates)
+
+    def to_xarray(self):
+        """The result as an ``xarray.Dataset`` with coordinates t, z, s."""
+        import xarray as xr
+
+        dims = {"phi": ("t", "z", "s"), "sbar": ("t", "z"), "shear_rate": ("t", "z"),
+                "velocity": ("t", "z"), "mass": ("t", "s"), "partition_error": ("t",),
+                "mass_error": ("t",)}
+        meta = {
+            "phi": ("1", "grainsize distribution, density in s (volume fraction = phi * weight)"),
+            "sbar": ("1", "mean grainsize sum_j phi_j w_j s_j, in units of the largest grain"),
+            "shear_rate": ("1", "shear rate, eq. 2.20, in units of sqrt(g/H)"),
+            "velocity": ("1", "downslope velocity int_0^z shear_rate dz, in units of sqrt(gH)"),
+            "mass": ("1", "volume of each size class over the depth"),
+            "partition_error": ("1", "max over z of |sum_j phi_j w_j - 1|"),
+            "mass_error": ("1", "largest relative change of a size class's volume since t = 0"),
+        }
+        data = {}
+        for name, d in dims.items():
+            units, long_name = meta[name]
+            data[name] = (d, getattr(self, name), {"units": units, "long_name": long_name})
+        coords = {
+            "t": ("t", self.t, {"units": "1", "long_name": "time in units of sqrt(H/g)"}),
+            "z": ("z", self.z, {"units": "1", "long_name": "height of cell centre above the base, in units of H"}),
+            "s": ("s", self.s, {"units": "1", "long_name": "grainsize in units of the largest grain"}),
+            "weight": ("s", self.weights, {"units": "1", "long_name": "quadrature weight of each size class"}),
+        }
+        attrs = {"method": self.method, "scene_name": self.scene.name,
+                 "scene_toml": self.scene.to_toml(), "source": "polyseg_mol"}
+        if self.t_steady is not None:
+            attrs["t_steady"] = self.t_steady
+        attrs.update({f"stats_{k}": v for k, v in self.stats.items()})
+        return xr.Dataset(data, coords=coords, attrs=attrs)
+
+    def to_netcdf(self, path) -> Path:
+        """Write :meth:`to_xarray` to a netCDF file, atomically.
+
+        The file appears only once it is complete; a failure leaves nothing
+        behind.
+        """
+        path = Path(path)
+        ds = self.to_xarray()
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
+        os.close(fd)
+        try:
+            ds.to_netcdf(tmp)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
