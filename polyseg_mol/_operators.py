@@ -88,8 +88,13 @@ def _moments(phi, model):
     return m, sm, rm
 
 
-def advective_flux(model, phi, xp):
-    """Limited upwind segregation flux and velocity at the interior faces."""
+def advective_flux(model, phi, xp, freeze=None):
+    """Limited upwind segregation flux and velocity at the interior faces.
+
+    ``freeze``, when given, is applied to the face mean size and density
+    (e.g. ``jax.lax.stop_gradient``): differentiating then gives the
+    size-separable part of the Jacobian, the coupling between sizes removed.
+    """
     _, sm, rm = _moments(phi, model)
     sbar_f = 0.5 * (sm[:-1] + sm[1:])
     rhobar_f = 0.5 * (rm[:-1] + rm[1:])
@@ -102,6 +107,9 @@ def advective_flux(model, phi, xp):
         safe = xp.where(ok, mf, 1.0)
         sbar_f = xp.where(ok, smf / safe, sbar_f)
         rhobar_f = xp.where(ok, rmf / safe, rhobar_f)
+    if freeze is not None:
+        sbar_f, rhobar_f = freeze(sbar_f), freeze(rhobar_f)
+    if model.flux == "consistent" or freeze is not None:
         v = face_velocity(model, sbar_f, rhobar_f, xp)
     return phi_f * v, v
 
@@ -129,14 +137,15 @@ def diffusive_flux(model, phi):
     return -model.D / model.grid.dz * (phi[1:] - phi[:-1])
 
 
-def tendency_and_speed(model, phi, xp):
+def tendency_and_speed(model, phi, xp, freeze=None):
     """``dphi/dt`` of shape (nz, ns) and the largest face speed ``max |v|``.
 
-    Only the terms the model has are evaluated.
+    Only the terms the model has are evaluated; ``freeze`` as in
+    :func:`advective_flux`.
     """
     terms, speed = [], 0.0
     if model.has_segregation:
-        adv, v = advective_flux(model, phi, xp)
+        adv, v = advective_flux(model, phi, xp, freeze)
         terms.append(adv)
         speed = xp.max(xp.abs(v))
     if model.has_diffusion:
@@ -146,9 +155,9 @@ def tendency_and_speed(model, phi, xp):
     return divergence(model, sum(terms[1:], terms[0]), xp), speed
 
 
-def tendency(model, phi, xp):
+def tendency(model, phi, xp, freeze=None):
     """``dphi/dt`` of shape (nz, ns): the one right-hand side of eq. 3.2."""
-    return tendency_and_speed(model, phi, xp)[0]
+    return tendency_and_speed(model, phi, xp, freeze)[0]
 
 
 def make_rhs(model, xp):

@@ -126,7 +126,7 @@ class Result:
                  "scene_toml": self.scene.to_toml(), "source": "polyseg_mol"}
         if self.t_steady is not None:
             attrs["t_steady"] = self.t_steady
-        attrs.update({f"stats_{k}": v for k, v in self.stats.items()})
+        attrs.update({f"stats_{k}": ("n/a" if v is None else v) for k, v in self.stats.items()})
         return xr.Dataset(data, coords=coords, attrs=attrs)
 
     def to_netcdf(self, path) -> Path:

@@ -69,8 +69,10 @@ def solve(scene, method: str = "tvd", t_eval=None, rtol=None, atol=None, *,
     adapter = adapter_cls(model, method, **options)
     raw = adapter.integrate(phi0, t_eval, scene.t_end, steady_tol=steady_tol, progress=progress)
     phi = raw.y.reshape(len(raw.t), model.nz, model.ns)
+    stats = {k: (None if v is None else float(v) if k.endswith("time") else int(v))
+             for k, v in raw.stats.items()}
     return Result(scene=scene, model=model, method=method, t=raw.t, phi=phi,
-                  stats=raw.stats, t_steady=raw.t_steady)
+                  stats=stats, t_steady=raw.t_steady)
 
 
 def segregation_time(scene_or_result, tol: float = 0.01, *, method: str = "tvd", **options) -> float:

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 from ._base import STAT_KEYS, Integrator, RawSolution
+from ._cvode import CVODEAdapter
+from ._scipy import ScipyAdapter
 from ._tvd import TVD
 
-_ADAPTERS: tuple[type[Integrator], ...] = (TVD,)
+_ADAPTERS: tuple[type[Integrator], ...] = (TVD, CVODEAdapter, ScipyAdapter)
 
 METHODS: dict[str, type[Integrator]] = {name: cls for cls in _ADAPTERS for name in cls.names}
 
@@ -13,6 +15,12 @@ METHOD_DESCRIPTIONS = {
     "tvd": "explicit forward Euler on the limited flux (the paper's scheme, eq. 4.1)",
     "tvd-ssprk2": "explicit SSPRK(2,2), TVD at the same step bound",
     "tvd-ssprk3": "explicit SSPRK(3,3), TVD at the same step bound",
+    "cvode": "SUNDIALS CVODE BDF, banded difference-quotient Jacobian",
+    "cvode-sparse": "SUNDIALS CVODE BDF, exact coloured-AD Jacobian, sparse LU (SuperLU_MT)",
+    "cvode-gmres": "SUNDIALS CVODE BDF, GMRES with JAX Jacobian-vector products and a per-size banded preconditioner",
+    "scipy-bdf": "scipy solve_ivp BDF with the Jacobian sparsity pattern (finite differences)",
+    "scipy-radau": "scipy solve_ivp Radau IIA with the Jacobian sparsity pattern (finite differences)",
+    "scipy-lsoda": "scipy solve_ivp LSODA with the Jacobian bandwidths",
 }
 
 

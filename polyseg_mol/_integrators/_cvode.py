@@ -1,0 +1,161 @@
+"""SUNDIALS CVODE (scikit-sundae) on the one RHS, with three linear solvers.
+
+- ``cvode``: BDF with SUNDIALS' banded difference-quotient Jacobian (no N x N
+  template: no ``jacfn`` or ``sparsity`` is passed with ``band``).
+- ``cvode-sparse``: the exact Jacobian from coloured forward-mode AD, as CSC
+  data for SuperLU_MT.
+- ``cvode-gmres``: matrix-free GMRES with JAX Jacobian-vector products and a
+  per-size banded preconditioner ``I - gamma J_sep``, where ``J_sep`` is the
+  Jacobian with the face mean size frozen (sizes decoupled).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.linalg import solve_banded
+
+from .._jacobian import ColouredJacobian, stencil_radius, structure
+from .._jax import compiled, jax_modules, warm
+from ._base import Integrator, empty_stats
+from ._stepping import drive, steady_event
+
+
+class SeparablePreconditioner:
+    """``P = I - gamma J_sep`` solved as one banded system in size-major order.
+
+    ``J_sep`` (sizes decoupled) is exact from ``2r + 1`` coloured JVPs.
+    """
+
+    def __init__(self, model):
+        _, jnp = jax_modules()
+        self.nz, self.ns = model.nz, model.ns
+        self.r = max(stencil_radius(model), 1)
+        period = 2 * self.r + 1
+        n = model.n_unknowns
+        cell = np.repeat(np.arange(self.nz), self.ns)
+        seeds = np.zeros((n, period))
+        seeds[np.arange(n), cell % period] = 1.0
+        self._seeds = jnp.asarray(seeds)
+        self._jvp = compiled(model, "jvp_batch_separable")
+        # size-major position of z-major index k = i*ns + j is j*nz + i
+        self._to_sm = (np.tile(np.arange(self.ns), self.nz) * self.nz + cell)
+        rows, cols, picks, band_rows = [], [], [], []
+        for d in range(-self.r, self.r + 1):
+            src = cell + d
+            ok = (src >= 0) & (src < self.nz)
+            k = np.nonzero(ok)[0]
+            rows.append(k)
+            picks.append(src[k] % period)
+            cols.append(self._to_sm[k] + d)  # size-major column of (src, j)
+            band_rows.append(np.full(k.size, self.r - d))
+        self._rows = np.concatenate(rows)
+        self._picks = np.concatenate(picks)
+        self._cols = np.concatenate(cols)
+        self._band_rows = np.concatenate(band_rows)
+        self._ab = np.zeros((period, n))
+        self.n_setups = 0
+
+    def setup(self, y):
+        compressed = np.asarray(self._jvp(y, self._seeds))
+        self._ab[:] = 0.0
+        self._ab[self._band_rows, self._cols] = compressed[self._rows, self._picks]
+        self.n_setups += 1
+
+    def solve(self, rvec, gamma):
+        ab = -gamma * self._ab
+        ab[self.r] += 1.0
+        z = solve_banded((self.r, self.r), ab, rvec[np.argsort(self._to_sm)], check_finite=False)
+        return z[self._to_sm]
+
+
+class CVODEAdapter(Integrator):
+    """CVODE adapters: ``cvode`` (band), ``cvode-sparse``, ``cvode-gmres``.
+
+    Options
+    -------
+    rtol, atol : float
+        Tolerances (default 1e-6, 1e-9).
+    lmm : {"BDF", "Adams"}
+        Linear multistep family, default BDF.
+    max_steps : int
+        Internal steps allowed over the whole run (default 1 000 000); the
+        per-call cap of SUNDIALS (500) never applies because the adapter steps
+        one step at a time.
+    krylov_dim : int
+        GMRES basis size for ``cvode-gmres`` (default 10).
+    """
+
+    names = ("cvode", "cvode-sparse", "cvode-gmres")
+    defaults = {"rtol": 1e-6, "atol": 1e-9, "lmm": "BDF", "max_steps": 1_000_000, "krylov_dim": 10}
+
+    def __init__(self, model, method, **options):
+        super().__init__(model, method, **options)
+        if self.options["lmm"] not in ("BDF", "Adams"):
+            raise ValueError(f"option 'lmm' must be 'BDF' or 'Adams', got {self.options['lmm']!r}")
+
+    def integrate(self, phi0, t_eval, t_end, *, steady_tol=None, progress=None):
+        import sksundae as sun
+
+        model, stats = self.model, empty_stats()
+        y0 = np.asarray(phi0, dtype=float).reshape(-1)
+        start = time.perf_counter()
+        f = compiled(model)
+        stats["compile_time"] += warm(f, y0)
+        rhs_np = lambda y: np.asarray(f(y))  # noqa: E731
+
+        def rhsfn(t, y, yp):
+            stats["rhs_evals"] += 1
+            yp[:] = rhs_np(y)
+
+        opts = dict(method=self.options["lmm"], rtol=self.options["rtol"], atol=self.options["atol"],
+                    max_num_steps=100_000)
+        st = structure(model)
+        if self.method == "cvode":
+            opts.update(linsolver="band", lband=st.lband, uband=st.uband)
+        elif self.method == "cvode-sparse":
+            jac = ColouredJacobian(model, st)
+            stats["compile_time"] += warm(jac.csc_data, y0)
+
+            def jacfn(t, y, yp, JJ):
+                stats["jac_evals"] += 1
+                stats["rhs_evals"] += jac.n_colours
+                JJ[:] = jac.csc_data(y)
+
+            opts.update(linsolver="sparse", sparsity=st.pattern, jacfn=jacfn)
+        else:
+            jvp = compiled(model, "jvp")
+            stats["compile_time"] += warm(jvp, y0, y0)
+            pre = SeparablePreconditioner(model)
+            stats["compile_time"] += warm(pre.setup, y0)
+
+            def jvsolve(t, y, yp, v, Jv):
+                stats["linear_solves"] += 1
+                Jv[:] = np.asarray(jvp(y, v))
+
+            def psetup(t, y, yp, jok, jnew, gamma):
+                if jok:
+                    jnew[0] = 0
+                    return
+                pre.setup(y)
+                stats["jac_evals"] += 1
+                stats["rhs_evals"] += 2 * pre.r + 1
+                jnew[0] = 1
+
+            def psolve(t, y, yp, rvec, zvec, gamma, delta, lr):
+                zvec[:] = pre.solve(rvec, gamma)
+
+            opts.update(linsolver="gmres", krylov_dim=self.options["krylov_dim"],
+                        jactimes=sun.cvode.CVODEJacTimes(None, jvsolve),
+                        precond=sun.cvode.CVODEPrecond(psetup, psolve))
+        if steady_tol is not None:
+            opts.update(eventsfn=steady_event(model, rhs_np, steady_tol, stats), num_events=1)
+        solver = sun.cvode.CVODE(rhsfn, **opts)
+        raw = drive(solver, self.method, (y0,), t_eval, t_end, stats, n_state=y0.size,
+                    max_steps=self.options["max_steps"], progress=progress,
+                    has_event=steady_tol is not None, start=start)
+        if self.method != "cvode-gmres":
+            stats["linear_solves"] = None  # not exposed by scikit-sundae for direct solvers
+        stats["rejected_steps"] = None  # not exposed by scikit-sundae
+        return raw
