@@ -55,12 +55,12 @@ class SizeClasses:
     discrete: bool
 
     @classmethod
-    def bins(cls, s_min: float, s_max: float, ns: int) -> "SizeClasses":
+    def bins(cls, s_min: float, s_max: float, ns: int) -> SizeClasses:
         edges = np.linspace(s_min, s_max, ns + 1)
         return cls(s=0.5 * (edges[1:] + edges[:-1]), w=np.diff(edges), discrete=False)
 
     @classmethod
-    def values(cls, values) -> "SizeClasses":
+    def values(cls, values) -> SizeClasses:
         s = np.asarray(values, dtype=float)
         return cls(s=s, w=np.ones_like(s), discrete=True)
 

@@ -11,7 +11,7 @@ TVD region ``0 <= psi(r) <= min(2 r, 2)`` for ``r > 0``, ``psi(r) = 0`` for
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 from ._errors import SceneError
 

@@ -45,7 +45,7 @@ class Model:
     shear_prefactor: float
 
     @classmethod
-    def from_scene(cls, scene) -> "Model":
+    def from_scene(cls, scene) -> Model:
         sizes = size_classes(scene)
         density = None
         if scene.density is not None and len(set(scene.density)) > 1:
@@ -82,6 +82,22 @@ class Model:
     @property
     def limiter_fn(self):
         return get_limiter(self.limiter)
+
+    @property
+    def kappa_order(self) -> np.ndarray:
+        """Permutation sorting the classes by ``kappa = s / rho*`` (``s`` without density)."""
+        key = self.sizes.s if self.density is None else self.sizes.s / self.density
+        return np.argsort(key, kind="stable")
+
+    @property
+    def kappa(self) -> np.ndarray:
+        """``kappa = s / rho*`` of the classes, sorted."""
+        key = self.sizes.s if self.density is None else self.sizes.s / self.density
+        return key[self.kappa_order]
+
+    @property
+    def kappa_inverse(self) -> np.ndarray:
+        return np.argsort(self.kappa_order, kind="stable")
 
     @property
     def sqrt_depth_faces(self) -> np.ndarray:

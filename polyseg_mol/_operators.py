@@ -32,7 +32,8 @@ TINY_FACE_MASS = 1e-300
 def limited_increment(num, den, limiter, xp):
     """``psi(num / den) * den / 2``, zero where ``den == 0``, without dividing by zero."""
     safe = xp.where(den == 0, 1.0, den)
-    r = xp.clip(num / safe, -R_CLIP, R_CLIP)
+    bound = R_CLIP * xp.abs(safe)
+    r = xp.clip(num, -bound, bound) / safe
     return 0.5 * limiter(r, xp) * den
 
 
@@ -88,6 +89,75 @@ def _moments(phi, model):
     return m, sm, rm
 
 
+def _rising_consistently(model, minus, plus, xp):
+    """Which classes rise through each face, consistently with the face mean.
+
+    Class ``j`` rises when ``kappa_j = s_j / rho_j`` exceeds the face's
+    ``kappa_f = sbar_f / rhobar_f``, and ``kappa_f`` is the mean of ``kappa``
+    over the face composition, which itself takes rising classes from below
+    (``minus``) and sinking ones from above (``plus``).  With classes sorted
+    by ``kappa``, a split ``J`` (classes ``< J`` sink) is consistent when
+    ``kappa_f`` lies in ``[kappa_{J-1}, kappa_J]``; ``N(J) - kappa M(J)`` is
+    continuous and decreasing along the splits, so the first ``J`` with
+    ``N(J) <= kappa_J M(J)`` is consistent.  Every class is then upwinded in
+    the direction of its own final velocity, which keeps ``phi >= 0``.
+    """
+    order, kappa = model.kappa_order, model.kappa
+    w = model.sizes.w
+    num_w = (w * model.sizes.s)[order]
+    den_w = (w * model.density)[order] if model.density is not None else w[order]
+    mi, pl = minus[:, order], plus[:, order]
+
+    def below(a):  # sum over k < J
+        return xp.cumsum(a, axis=1) - a
+
+    def at_or_above(a):  # sum over k >= J
+        return xp.flip(xp.cumsum(xp.flip(a, axis=1), axis=1), axis=1)
+
+    num = below(pl * num_w) + at_or_above(mi * num_w)
+    den = below(pl * den_w) + at_or_above(mi * den_w)
+    rising_sorted = xp.cumsum(num - kappa * den <= 0, axis=1) > 0
+    return rising_sorted[:, model.kappa_inverse]
+
+
+def face_composition(model, phi, xp):
+    """Upwinded limited face values and the cell-averaged face means.
+
+    Returns ``(phi_f, sbar_c, rhobar_c)``.  ``phi_f`` (nz - 1, ns) takes each
+    class from the side its velocity points away from: with the ``paper``
+    flux that velocity uses the cell-averaged means ``sbar_c``, ``rhobar_c``
+    of the two adjacent cells; with the ``consistent`` flux it uses the means
+    of the face composition itself (:func:`_rising_consistently`).  Each
+    ``phi_f[:, j]`` depends on class ``j`` alone (the choice of side is
+    piecewise constant), which keeps the Jacobian's size coupling in the face
+    means.
+    """
+    _, sm, rm = _moments(phi, model)
+    sbar_c = 0.5 * (sm[:-1] + sm[1:])
+    rhobar_c = 0.5 * (rm[:-1] + rm[1:])
+    minus, plus = reconstruct(phi, model.limiter_fn, xp)
+    if model.flux == "consistent":
+        rising = _rising_consistently(model, minus, plus, xp)
+    else:
+        rising = face_velocity(model, sbar_c, rhobar_c, xp) > 0
+    return xp.where(rising, minus, plus), sbar_c, rhobar_c
+
+
+def face_means(model, phi_f, sbar_c, rhobar_c, xp):
+    """Face mean size and density used by the velocity of the chosen flux.
+
+    ``consistent``: the means of the face composition itself (falling back to
+    the cell averages where the face carries no material); ``paper``: the cell
+    averages.
+    """
+    if model.flux != "consistent":
+        return sbar_c, rhobar_c
+    mf, smf, rmf = _moments(phi_f, model)
+    ok = mf > TINY_FACE_MASS
+    safe = xp.where(ok, mf, 1.0)
+    return xp.where(ok, smf / safe, sbar_c), xp.where(ok, rmf / safe, rhobar_c)
+
+
 def advective_flux(model, phi, xp, freeze=None):
     """Limited upwind segregation flux and velocity at the interior faces.
 
@@ -95,22 +165,11 @@ def advective_flux(model, phi, xp, freeze=None):
     (e.g. ``jax.lax.stop_gradient``): differentiating then gives the
     size-separable part of the Jacobian, the coupling between sizes removed.
     """
-    _, sm, rm = _moments(phi, model)
-    sbar_f = 0.5 * (sm[:-1] + sm[1:])
-    rhobar_f = 0.5 * (rm[:-1] + rm[1:])
-    v = face_velocity(model, sbar_f, rhobar_f, xp)
-    minus, plus = reconstruct(phi, model.limiter_fn, xp)
-    phi_f = xp.where(v > 0, minus, plus)
-    if model.flux == "consistent":
-        mf, smf, rmf = _moments(phi_f, model)
-        ok = mf > TINY_FACE_MASS
-        safe = xp.where(ok, mf, 1.0)
-        sbar_f = xp.where(ok, smf / safe, sbar_f)
-        rhobar_f = xp.where(ok, rmf / safe, rhobar_f)
+    phi_f, sbar_c, rhobar_c = face_composition(model, phi, xp)
+    sbar_f, rhobar_f = face_means(model, phi_f, sbar_c, rhobar_c, xp)
     if freeze is not None:
         sbar_f, rhobar_f = freeze(sbar_f), freeze(rhobar_f)
-    if model.flux == "consistent" or freeze is not None:
-        v = face_velocity(model, sbar_f, rhobar_f, xp)
+    v = face_velocity(model, sbar_f, rhobar_f, xp)
     return phi_f * v, v
 
 

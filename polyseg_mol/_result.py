@@ -141,6 +141,9 @@ class Result:
         os.close(fd)
         try:
             ds.to_netcdf(tmp)
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp, 0o666 & ~umask)
             os.replace(tmp, path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)

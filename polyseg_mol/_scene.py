@@ -11,10 +11,11 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -235,7 +236,7 @@ class Scene:
         if out is not None:
             if len(out) == 0:
                 raise _fail("outputs", "must hold at least one time")
-            if any(b <= a for a, b in zip(out, out[1:])):
+            if any(b <= a for a, b in zip(out, out[1:], strict=False)):
                 raise _fail("outputs", "must be strictly increasing")
             if out[-1] > self.t_end:
                 raise _fail("outputs", f"times must lie in [0, t_end = {self.t_end}], got {out[-1]}")
@@ -258,7 +259,7 @@ class Scene:
                 raise _fail("sizes", "must hold at least one size")
             if any(v <= 0 or v > 1 for v in vals):
                 raise _fail("sizes", f"sizes must lie in (0, 1], got {list(vals)}")
-            if any(b <= a for a, b in zip(vals, vals[1:])):
+            if any(b <= a for a, b in zip(vals, vals[1:], strict=False)):
                 raise _fail("sizes", f"sizes must be strictly increasing, got {list(vals)}")
             set_("sizes", vals)
             return
@@ -299,7 +300,7 @@ class Scene:
         if not layers:
             raise _fail("layers", "must hold at least one layer")
         tops = [lay.top for lay in layers]
-        if any(b <= a for a, b in zip(tops, tops[1:])) or tops[-1] != 1.0:
+        if any(b <= a for a, b in zip(tops, tops[1:], strict=False)) or tops[-1] != 1.0:
             raise _fail("layers", f"layer tops must increase from the base and end at 1, got {tops}")
         return tuple(layers)
 
@@ -336,7 +337,7 @@ class Scene:
         return np.asarray(self.outputs, dtype=float)
 
     # -- construction -------------------------------------------------------
-    def replace(self, **changes) -> "Scene":
+    def replace(self, **changes) -> Scene:
         """Return a copy with fields changed (and validated).
 
         Giving ``sizes`` clears ``s_min``, ``s_max`` and ``ns`` and vice versa,
@@ -354,7 +355,7 @@ class Scene:
                 changes.setdefault(f, getattr(self, f))
         return dataclasses.replace(self, **changes)
 
-    def override(self, overrides: Mapping[str, Any]) -> "Scene":
+    def override(self, overrides: Mapping[str, Any]) -> Scene:
         """Return a copy with dotted overrides applied, e.g. ``{"physics.C": 0.5}``.
 
         Keys are dotted TOML names (``section.key``) or plain field names.
@@ -368,7 +369,7 @@ class Scene:
         return self.replace(**changes)
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "Scene":
+    def from_dict(cls, data: Mapping[str, Any]) -> Scene:
         """Build a scene from a nested mapping with the TOML layout."""
         kwargs = {}
         lookup = {(sec, key): field for field, (sec, key) in _PATHS.items()}
@@ -387,7 +388,7 @@ class Scene:
         return cls(**kwargs)
 
     @classmethod
-    def from_toml(cls, path) -> "Scene":
+    def from_toml(cls, path) -> Scene:
         """Read a scene from a TOML file (schema in ``docs/scenes.md``)."""
         path = Path(path)
         try:
@@ -400,7 +401,7 @@ class Scene:
         return cls.from_dict(data)
 
     @classmethod
-    def builtin(cls, name: str) -> "Scene":
+    def builtin(cls, name: str) -> Scene:
         """Return a built-in scene by name (see :func:`builtin_scenes`)."""
         names = builtin_scenes()
         if name not in names:

@@ -41,6 +41,8 @@ class SeparablePreconditioner:
         self._jvp = compiled(model, "jvp_batch_separable")
         # size-major position of z-major index k = i*ns + j is j*nz + i
         self._to_sm = (np.tile(np.arange(self.ns), self.nz) * self.nz + cell)
+        self._from_sm = np.argsort(self._to_sm)
+        self._w = model.sizes.w
         rows, cols, picks, band_rows = [], [], [], []
         for d in range(-self.r, self.r + 1):
             src = cell + d
@@ -64,10 +66,18 @@ class SeparablePreconditioner:
         self.n_setups += 1
 
     def solve(self, rvec, gamma):
+        """Solve ``P z = r``, then project ``z`` onto ``sum_j w_j z_ij = 0``.
+
+        The exact Newton correction lies in that subspace (the RHS conserves
+        the partition of unity for every state, so ``J`` maps into it); the
+        projection keeps GMRES's inexact corrections there too.
+        """
         ab = -gamma * self._ab
         ab[self.r] += 1.0
-        z = solve_banded((self.r, self.r), ab, rvec[np.argsort(self._to_sm)], check_finite=False)
-        return z[self._to_sm]
+        z = solve_banded((self.r, self.r), ab, rvec[self._from_sm], check_finite=False)[self._to_sm]
+        z = z.reshape(self.nz, self.ns)
+        z -= (z @ self._w / self._w.sum())[:, None]
+        return z.reshape(-1)
 
 
 class CVODEAdapter(Integrator):

@@ -86,7 +86,7 @@ class ScipyAdapter(Integrator):
                 extra_evals += 1
                 if g_new <= 0:
                     dense = solver.dense_output()
-                    t_steady = brentq(lambda t: crit(dense(t)), t_old, solver.t, xtol=1e-12 * max(1, t_end))
+                    t_steady = brentq(lambda t, d=dense: crit(d(t)), t_old, solver.t, xtol=1e-12 * max(1, t_end))
                     extra_evals += 20  # brentq's bounded evaluations, counted conservatively
             t_stop = t_steady if t_steady is not None else solver.t
             while targets and targets[0] <= t_stop:

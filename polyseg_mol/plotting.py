@@ -1,0 +1,177 @@
+"""Figures of a run: the paper's Fig. 2 panels.
+
+Drawn with matplotlib's object API on the Agg canvas (no pyplot, no global
+backend state), so it works headless and inside other programs.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["FIGURE_FORMATS", "figure_format", "plot_fig2"]
+
+#: Line styles of the distributions, oldest first; the last output is solid (paper Fig. 2).
+_STYLES = ("--", "-.", ":", (0, (5, 1, 1, 1, 1, 1)), (0, (1, 3)), (0, (8, 2)))
+#: Fractions of t_end nearest to which outputs are picked when there are many (0, 2, 5, 25 of 25).
+_PICK = (0.0, 0.08, 0.2, 1.0)
+
+
+def _formats() -> tuple[str, ...]:
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return tuple(FigureCanvasBase.get_supported_filetypes())
+
+
+FIGURE_FORMATS = _formats()
+
+
+def figure_format(path) -> str:
+    """The figure format implied by a file name's extension.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        File name of the figure.
+
+    Returns
+    -------
+    str
+        Lower-case extension, e.g. ``"png"``.
+
+    Raises
+    ------
+    ValueError
+        If the extension is missing or matplotlib cannot write it.
+    """
+    fmt = Path(path).suffix[1:].lower()
+    if fmt not in FIGURE_FORMATS:
+        raise ValueError(f"figure format {fmt or '(none)'!r} of {str(path)!r} is not supported; "
+                         f"end the name with one of .{', .'.join(FIGURE_FORMATS)}")
+    return fmt
+
+
+def _as_dataset(data):
+    if hasattr(data, "to_xarray") and not hasattr(data, "data_vars"):
+        data = data.to_xarray()
+    missing = [v for v in ("phi", "sbar") if v not in data.variables]
+    missing += [c for c in ("t", "z", "s") if c not in data.coords]
+    if missing:
+        raise ValueError(f"{missing[0]}: not in the dataset; expected a file written by 'polyseg run'")
+    return data
+
+
+def _edges(x: np.ndarray, lo=None, hi=None) -> np.ndarray:
+    """Cell edges around sorted centres: midpoints inside, clipped ends outside.
+
+    Each output time (or cell) owns the span nearest to it, but the map does
+    not reach before the first time or past the last (or outside [lo, hi]).
+    """
+    if len(x) == 1:
+        half = 0.5 if x[0] == 0 else 0.5 * abs(x[0])
+        return np.array([x[0] - half if lo is None else lo, x[0] + half if hi is None else hi])
+    mid = 0.5 * (x[1:] + x[:-1])
+    first = x[0] if lo is None else lo
+    last = x[-1] if hi is None else hi
+    return np.concatenate([[first], mid, [last]])
+
+
+def _pick_times(t: np.ndarray) -> list[int]:
+    if len(t) <= len(_PICK):
+        return list(range(len(t)))
+    span = t[-1] - t[0]
+    picks = [int(np.argmin(np.abs(t - (t[0] + f * span)))) for f in _PICK]
+    return sorted(set(picks))
+
+
+def plot_fig2(data, path, *, times=None):
+    """Draw the paper's Fig. 2(b) panels for a run and save them.
+
+    Top: the mean grainsize ``sbar(z, t)`` as a map (t across, z up).  Below:
+    ``phi(s)`` averaged over the cells of the top, middle and bottom thirds of
+    the flow, one curve per output time: dashed at the first, then dash-dotted,
+    dotted, ..., solid at the last.
+
+    Parameters
+    ----------
+    data : xarray.Dataset or Result
+        A dataset as written by :meth:`Result.to_xarray` (or read back from
+        ``polyseg run --out``), or a :class:`~polyseg_mol.Result`.
+    path : str or os.PathLike
+        Output file; its extension picks the format (``.png``, ``.pdf``, ...).
+        Written atomically: the file appears only once complete.
+    times : sequence of float, optional
+        Output times whose distributions are drawn (the nearest stored times).
+        Default: all when there are at most four, otherwise those nearest to
+        0, 0.08, 0.2 and 1 of the run (t = 0, 2, 5, 25 for t_end = 25).
+
+    Returns
+    -------
+    pathlib.Path
+        The written file.
+
+    Raises
+    ------
+    ValueError
+        If the data lack ``phi``/``sbar`` or the format is not supported.
+    """
+    from matplotlib.figure import Figure
+
+    path = Path(path)
+    fmt = figure_format(path)
+    ds = _as_dataset(data)
+    t, z, s = (np.asarray(ds[c].values, dtype=float) for c in ("t", "z", "s"))
+    sbar = np.asarray(ds["sbar"].transpose("t", "z").values, dtype=float)
+    phi = np.asarray(ds["phi"].transpose("t", "z", "s").values, dtype=float)
+    if times is None:
+        idx = _pick_times(t)
+    else:
+        idx = sorted({int(np.argmin(np.abs(t - float(x)))) for x in times})
+
+    fig = Figure(figsize=(6.0, 8.0), layout="constrained")
+    axes = fig.subplots(4, 1, height_ratios=(1.6, 1, 1, 1))
+    mesh = axes[0].pcolormesh(_edges(t), _edges(z, 0.0, 1.0), sbar.T, shading="flat", cmap="viridis")
+    fig.colorbar(mesh, ax=axes[0], label=r"$\bar{s}$")
+    axes[0].set(xlabel="$t$", ylabel="$z$")
+    title = ds.attrs.get("scene_name", "")
+    if ds.attrs.get("method"):
+        title += f" ({ds.attrs['method']})"
+    axes[0].set_title(title)
+
+    order = np.argsort(z)
+    thirds = np.array_split(order, 3)[::-1]  # top of the flow first
+    marker = "o" if len(s) < 6 else None
+    for ax, cells, label in zip(axes[1:], thirds, ("top", "middle", "bottom"), strict=True):
+        prof = phi[:, cells, :].mean(axis=1)
+        for n, k in enumerate(idx):
+            style = "-" if n == len(idx) - 1 else _STYLES[n % len(_STYLES)]
+            ax.plot(s, prof[k], linestyle=style, color="k", marker=marker, label=f"t = {t[k]:g}")
+        ax.set_ylabel(r"$\phi$")
+        ax.set_title(f"{label} third (cells at z = {z[cells].min():.3g} to {z[cells].max():.3g})",
+                     fontsize="small")
+    axes[-1].set_xlabel("$s$")
+    handles, labels = axes[1].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=min(len(idx), 6), frameon=False,
+               fontsize="small")
+
+    parent = path.parent
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp.{fmt}", dir=parent)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, format=fmt)
+        _default_mode(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _default_mode(tmp) -> None:
+    # mkstemp creates 0600 files; give the figure the mode a plain open() would.
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
