@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from ._base import STAT_KEYS, Integrator, RawSolution
 from ._cvode import CVODEAdapter
+from ._ida import IDAAdapter
 from ._scipy import ScipyAdapter
 from ._tvd import TVD
 
-_ADAPTERS: tuple[type[Integrator], ...] = (TVD, CVODEAdapter, ScipyAdapter)
+_ADAPTERS: tuple[type[Integrator], ...] = (TVD, CVODEAdapter, IDAAdapter, ScipyAdapter)
 
 METHODS: dict[str, type[Integrator]] = {name: cls for cls in _ADAPTERS for name in cls.names}
 
@@ -18,6 +19,7 @@ METHOD_DESCRIPTIONS = {
     "cvode": "SUNDIALS CVODE BDF, banded difference-quotient Jacobian",
     "cvode-sparse": "SUNDIALS CVODE BDF, exact coloured-AD Jacobian, sparse LU (SuperLU_MT)",
     "cvode-gmres": "SUNDIALS CVODE BDF, GMRES with JAX Jacobian-vector products and a per-size banded preconditioner",
+    "ida": "SUNDIALS IDA on the DAE with face mean sizes as algebraic unknowns, exact sparse Jacobian",
     "scipy-bdf": "scipy solve_ivp BDF with the Jacobian sparsity pattern (finite differences)",
     "scipy-radau": "scipy solve_ivp Radau IIA with the Jacobian sparsity pattern (finite differences)",
     "scipy-lsoda": "scipy solve_ivp LSODA with the Jacobian bandwidths",

@@ -1,0 +1,223 @@
+"""The DAE form of the model: face mean size (and density) as algebraic unknowns.
+
+All coupling between sizes goes through the face means used by the
+segregation velocity (``sbar_f``, and ``rhobar_f`` with a density term).
+Carrying them as algebraic unknowns ``sigma_f`` (``tau_f``) makes the
+residual
+
+    F_phi = phi' - L(phi, sigma, tau)                 (N rows)
+    g_f   = sigma_f A_f(phi) - sum_j w_j s_j a_fj(phi)  (one row per face)
+
+where ``L`` with the means given is size-separable, and ``a_fj`` is the
+face value of class ``j`` (``consistent`` flux, ``A_f = sum_j w_j a_fj``) or
+the average of the two cells (``paper`` flux, ``A_f = 1``).  The Jacobian
+then has O(N) non-zeros: each ``F_phi`` row reads ``2r + 1`` values of its own
+class and two faces; each ``g`` row reads the ``2r`` cells of its stencil.
+Its values come from ``2r + 1`` coloured JVPs for the classes plus two per
+mean, whatever the number of sizes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from ._jacobian import stencil_radius
+from ._operators import (
+    TINY_FACE_MASS,
+    diffusive_flux,
+    divergence,
+    face_composition,
+    face_means,
+    face_velocity,
+)
+
+
+class DAEForm:
+    """Residual, consistent initial values and sparse exact Jacobian of the DAE."""
+
+    def __init__(self, model):
+        from ._jax import jax_modules
+
+        self.jax, self.jnp = jax_modules()
+        if not model.has_segregation:
+            raise ValueError("the DAE form needs a segregation term (C > 0 and several sizes)")
+        self.model = model
+        self.nz, self.ns = model.nz, model.ns
+        self.nf = self.nz - 1
+        self.n_phi = model.n_unknowns
+        self.n_means = 2 if model.density is not None else 1
+        self.n = self.n_phi + self.n_means * self.nf
+        self.r = stencil_radius(model)
+        self.period = 2 * self.r + 1
+        self._build_functions()
+        self._build_pattern()
+
+    # -- the residual --------------------------------------------------------
+    def split(self, y, xp):
+        phi = xp.reshape(y[: self.n_phi], (self.nz, self.ns))
+        sigma = y[self.n_phi: self.n_phi + self.nf]
+        tau = y[self.n_phi + self.nf:] if self.n_means == 2 else None
+        return phi, sigma, tau
+
+    def tendency(self, phi, sigma, tau, xp):
+        """``L(phi, sigma, tau)``: the RHS with the face means given."""
+        m = self.model
+        phi_f, _, _ = face_composition(m, phi, xp)
+        flux = phi_f * face_velocity(m, sigma, tau, xp)
+        if m.has_diffusion:
+            flux = flux + diffusive_flux(m, phi)
+        return divergence(m, flux, xp)
+
+    def mean_residual(self, phi, sigma, tau, xp):
+        m = self.model
+        phi_f, sbar_c, rhobar_c = face_composition(m, phi, xp)
+        w, s = m.sizes.w, m.sizes.s
+        res = []
+        if m.flux == "consistent":
+            mass = phi_f @ w
+            ok = mass > TINY_FACE_MASS
+            res.append(xp.where(ok, sigma * mass - phi_f @ (w * s), sigma - sbar_c))
+            if tau is not None:
+                res.append(xp.where(ok, tau * mass - phi_f @ (w * m.density), tau - rhobar_c))
+        else:
+            res.append(sigma - sbar_c)
+            if tau is not None:
+                res.append(tau - rhobar_c)
+        return res
+
+    def residual(self, y, yp, xp):
+        phi, sigma, tau = self.split(y, xp)
+        dphi = yp[: self.n_phi] - self.tendency(phi, sigma, tau, xp).reshape(-1)
+        return xp.concatenate([dphi, *self.mean_residual(phi, sigma, tau, xp)])
+
+    def initial_state(self, phi0):
+        """``(y0, yp0)`` consistent with ``phi0``: exact face means and ``phi' = L``."""
+        m = self.model
+        phi_f, sbar_c, rhobar_c = face_composition(m, phi0, np)
+        sbar_f, rhobar_f = face_means(m, phi_f, sbar_c, rhobar_c, np)
+        parts = [phi0.reshape(-1), sbar_f] + ([rhobar_f] if self.n_means == 2 else [])
+        y0 = np.concatenate(parts)
+        tau = rhobar_f if self.n_means == 2 else None
+        yp0 = np.zeros_like(y0)
+        yp0[: self.n_phi] = self.tendency(phi0, sbar_f, tau, np).reshape(-1)
+        return y0, yp0
+
+    # -- compiled pieces -----------------------------------------------------
+    def _build_functions(self):
+        jax, jnp = self.jax, self.jnp
+        m = self.model
+
+        def separable(y):
+            phi, sigma, tau = self.split(y, jnp)
+            phi_f, _, _ = face_composition(m, phi, jnp)
+            return jnp.concatenate([self.tendency(phi, sigma, tau, jnp).reshape(-1), phi_f.reshape(-1)])
+
+        def batched(y, V):
+            return jax.vmap(lambda v: jax.jvp(separable, (y,), (v,))[1], in_axes=1, out_axes=1)(V)
+
+        def face_data(y):
+            phi, _, _ = self.split(y, jnp)
+            phi_f, _, _ = face_composition(m, phi, jnp)
+            return phi_f @ m.sizes.w
+
+        self.residual_jit = jax.jit(lambda y, yp: self.residual(y, yp, jnp))
+        self._batched = jax.jit(batched)
+        self._face_mass = jax.jit(face_data)
+        seeds = np.zeros((self.n, self.period + 2 * self.n_means))
+        cell = np.repeat(np.arange(self.nz), self.ns)
+        seeds[np.arange(self.n_phi), cell % self.period] = 1.0
+        faces = np.arange(self.nf)
+        for q in range(self.n_means):
+            seeds[self.n_phi + q * self.nf + faces, self.period + 2 * q + faces % 2] = 1.0
+        self._seeds = jnp.asarray(seeds)
+
+    # -- sparsity ------------------------------------------------------------
+    def _build_pattern(self):
+        nz, ns, nf, N, r, P = self.nz, self.ns, self.nf, self.n_phi, self.r, self.period
+        cell = np.repeat(np.arange(nz), ns)
+        size = np.tile(np.arange(ns), nz)
+        rows, cols, blocks = [], [], []
+
+        def add(rr, cc, tag):
+            rows.append(rr)
+            cols.append(cc)
+            blocks.append((tag, rr.size))
+
+        for d in range(-r, r + 1):  # dL/dphi, own class
+            k = np.nonzero((cell + d >= 0) & (cell + d < nz))[0]
+            add(k, (cell[k] + d) * ns + size[k], ("A", d))
+        for q in range(self.n_means):  # dL/dmean at the faces below and above
+            for side in (-1, 0):
+                k = np.nonzero((cell + side >= 0) & (cell + side < nf))[0]
+                add(k, N + q * nf + cell[k] + side, ("B", q, side))
+        face = np.repeat(np.arange(nf), ns)
+        fsize = np.tile(np.arange(ns), nf)
+        for q in range(self.n_means):  # dg/dphi over the stencil, and dg/dmean
+            for d in range(-r + 1, r + 1):
+                src = face + d
+                k = np.nonzero((src >= 0) & (src < nz))[0]
+                add(N + q * nf + face[k], src[k] * ns + fsize[k], ("C", q, d))
+            add(N + q * nf + np.arange(nf), N + q * nf + np.arange(nf), ("D", q))
+        self._rows = np.concatenate(rows)
+        self._cols = np.concatenate(cols)
+        self._blocks = blocks
+        pattern = sp.csc_matrix((np.arange(1, self._rows.size + 1), (self._rows, self._cols)),
+                                shape=(self.n, self.n))
+        pattern.sort_indices()
+        if pattern.nnz != self._rows.size:
+            raise AssertionError("duplicate entries in the DAE sparsity pattern")
+        self._to_csc = pattern.data - 1  # CSC slot -> entry of the fixed enumeration
+        self.pattern = sp.csc_matrix((np.ones(pattern.nnz, dtype=bool), pattern.indices, pattern.indptr),
+                                     shape=(self.n, self.n))
+
+    @property
+    def nnz(self) -> int:
+        return self._rows.size
+
+    @property
+    def n_jvps(self) -> int:
+        """JVPs per Jacobian evaluation: ``2r + 1`` plus two per face mean."""
+        return int(self._seeds.shape[1])
+
+    def jacobian_data(self, y, cj) -> np.ndarray:
+        """``dF/dy + cj dF/dy'`` at ``y`` in the CSC order of :attr:`pattern`."""
+        m = self.model
+        nz, ns, nf, N, P = self.nz, self.ns, self.nf, self.n_phi, self.period
+        comp = np.asarray(self._batched(self.jnp.asarray(y), self._seeds))
+        dL, dA = comp[:N], comp[N:]  # dL/dseed (N, ncol); d phi_f/dseed (nf*ns, ncol)
+        means = [y[N + q * nf: N + (q + 1) * nf] for q in range(self.n_means)]
+        w, s = m.sizes.w, m.sizes.s
+        props = [s] + ([m.density] if self.n_means == 2 else [])
+        if m.flux == "consistent":
+            mass = np.asarray(self._face_mass(self.jnp.asarray(y)))
+            ok = mass > TINY_FACE_MASS
+        else:
+            mass, ok = np.ones(nf), np.zeros(nf, dtype=bool)
+        cell = np.repeat(np.arange(nz), ns)
+        size = np.tile(np.arange(ns), nz)
+        face = np.repeat(np.arange(nf), ns)
+        fsize = np.tile(np.arange(ns), nf)
+        vals = []
+        for tag, count in self._blocks:
+            kind = tag[0]
+            if kind == "A":
+                d = tag[1]
+                k = np.nonzero((cell + d >= 0) & (cell + d < nz))[0]
+                v = -dL[k, (cell[k] + d) % P]
+                vals.append(v + cj if d == 0 else v)
+            elif kind == "B":
+                q, side = tag[1], tag[2]
+                k = np.nonzero((cell + side >= 0) & (cell + side < nf))[0]
+                vals.append(-dL[k, P + 2 * q + (cell[k] + side) % 2])
+            elif kind == "C":
+                q, d = tag[1], tag[2]
+                src = face + d
+                k = np.nonzero((src >= 0) & (src < nz))[0]
+                f, j = face[k], fsize[k]
+                exact = w[j] * (means[q][f] - props[q][j]) * dA[k, src[k] % P]
+                averaged = np.where((d == 0) | (d == 1), -0.5 * w[j] * props[q][j], 0.0)
+                vals.append(np.where(ok[f], exact, averaged))
+            else:
+                vals.append(np.where(ok, mass, 1.0))
+        return np.concatenate(vals)[self._to_csc]
