@@ -134,7 +134,7 @@ class DAEForm:
 
     # -- sparsity ------------------------------------------------------------
     def _build_pattern(self):
-        nz, ns, nf, N, r, P = self.nz, self.ns, self.nf, self.n_phi, self.r, self.period
+        nz, ns, nf, N, r, _P = self.nz, self.ns, self.nf, self.n_phi, self.r, self.period
         cell = np.repeat(np.arange(nz), ns)
         size = np.tile(np.arange(ns), nz)
         rows, cols, blocks = [], [], []
@@ -195,11 +195,11 @@ class DAEForm:
         else:
             mass, ok = np.ones(nf), np.zeros(nf, dtype=bool)
         cell = np.repeat(np.arange(nz), ns)
-        size = np.tile(np.arange(ns), nz)
+        np.tile(np.arange(ns), nz)
         face = np.repeat(np.arange(nf), ns)
         fsize = np.tile(np.arange(ns), nf)
         vals = []
-        for tag, count in self._blocks:
+        for tag, _count in self._blocks:
             kind = tag[0]
             if kind == "A":
                 d = tag[1]
