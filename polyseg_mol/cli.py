@@ -350,6 +350,9 @@ def main(argv=None) -> int:
         return _fail(_one_line(exc), EXIT_USAGE)
     except SolverError as exc:
         return _fail(_one_line(exc), EXIT_SOLVER)
+    except BrokenPipeError:  # output piped into a reader that stopped (e.g. head)
+        sys.stderr.close()
+        return 0
     except (SceneError, ValueError, OSError) as exc:
         return _fail(_one_line(exc), EXIT_USAGE)
     except KeyboardInterrupt:
