@@ -33,6 +33,19 @@ from ._operators import (
 )
 
 
+def dae_form(model) -> "DAEForm":
+    """The :class:`DAEForm` of ``model``, built and compiled once per model key."""
+    from ._jax import model_key
+
+    key = model_key(model)
+    if key not in _FORMS:
+        _FORMS[key] = DAEForm(model)
+    return _FORMS[key]
+
+
+_FORMS: dict[tuple, "DAEForm"] = {}
+
+
 class DAEForm:
     """Residual, consistent initial values and sparse exact Jacobian of the DAE."""
 

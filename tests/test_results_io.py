@@ -131,7 +131,7 @@ def test_steady_tol_reports_the_same_time(bi_scene):
     r = pm.solve(bi_scene, t_eval=[0.0], steady_tol=0.01)  # the same steps as segregation_time
     assert r.t_steady == t_seg
     assert r.t[-1] < bi_scene.t_end  # it stopped early
-    assert r.steady_criterion[-1] <= 0.01
+    assert r.steady_criterion[-1] == pytest.approx(0.01, rel=1e-2)  # the state at the crossing
     # With the scene's 51 outputs the steps land on them: the same time within a step (~0.01).
     assert pm.solve(bi_scene, steady_tol=0.01).t_steady == pytest.approx(t_seg, abs=0.011)
 

@@ -66,17 +66,19 @@ class SeparablePreconditioner:
         self.n_setups += 1
 
     def solve(self, rvec, gamma):
-        """Solve ``P z = r``, then project ``z`` onto ``sum_j w_j z_ij = 0``.
+        """Solve ``P z = r``, then fix ``sum_j w_j z_ij`` to ``sum_j w_j r_ij``.
 
-        The exact Newton correction lies in that subspace (the RHS conserves
-        the partition of unity for every state, so ``J`` maps into it); the
-        projection keeps GMRES's inexact corrections there too.
+        The RHS conserves ``sum_j w_j phi_j`` for every state, so ``J`` maps
+        into ``sum_j w_j v_ij = 0`` and the exact solution of
+        ``(I - gamma J) z = r`` keeps each cell's weighted sum of ``r``;
+        ``J_sep`` does not, and the correction restores it, so that GMRES's
+        inexact corrections keep the partition of unity too.
         """
         ab = -gamma * self._ab
         ab[self.r] += 1.0
         z = solve_banded((self.r, self.r), ab, rvec[self._from_sm], check_finite=False)[self._to_sm]
         z = z.reshape(self.nz, self.ns)
-        z -= (z @ self._w / self._w.sum())[:, None]
+        z -= ((z - rvec.reshape(z.shape)) @ self._w / self._w.sum())[:, None]
         return z.reshape(-1)
 
 
@@ -162,10 +164,9 @@ class CVODEAdapter(Integrator):
         if steady_tol is not None:
             opts.update(eventsfn=steady_event(model, rhs_np, steady_tol, stats), num_events=1)
         solver = sun.cvode.CVODE(rhsfn, **opts)
-        raw = drive(solver, self.method, (y0,), t_eval, t_end, stats, n_state=y0.size,
-                    max_steps=self.options["max_steps"], progress=progress,
-                    has_event=steady_tol is not None, start=start)
-        if self.method != "cvode-gmres":
-            stats["linear_solves"] = None  # not exposed by scikit-sundae for direct solvers
         stats["rejected_steps"] = None  # not exposed by scikit-sundae
-        return raw
+        if self.method != "cvode-gmres":
+            stats["linear_solves"] = None  # not exposed for direct solvers
+        return drive(solver, self.method, (y0,), t_eval, t_end, stats, n_state=y0.size,
+                     max_steps=self.options["max_steps"], progress=progress,
+                     has_event=steady_tol is not None, start=start)

@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from .._dae import DAEForm
+from .._dae import dae_form
 from .._diagnostics import steady_criterion
 from .._jax import warm
 from ._base import Integrator, empty_stats
@@ -37,7 +37,7 @@ class IDAAdapter(Integrator):
 
         model, stats = self.model, empty_stats()
         start = time.perf_counter()
-        dae = DAEForm(model)
+        dae = dae_form(model)
         y0, yp0 = dae.initial_state(np.asarray(phi0, dtype=float))
         stats["compile_time"] += warm(dae.residual_jit, y0, yp0)
         stats["compile_time"] += warm(dae.jacobian_data, y0, 1.0)
@@ -64,9 +64,8 @@ class IDAAdapter(Integrator):
             eventsfn.direction = [-1]
             opts.update(eventsfn=eventsfn, num_events=1)
         solver = sun.ida.IDA(resfn, **opts)
-        raw = drive(solver, self.method, (y0, yp0), t_eval, t_end, stats, n_state=dae.n_phi,
-                    max_steps=self.options["max_steps"], progress=progress,
-                    has_event=steady_tol is not None, start=start)
         stats["rejected_steps"] = None  # not exposed by scikit-sundae
         stats["linear_solves"] = None
-        return raw
+        return drive(solver, self.method, (y0, yp0), t_eval, t_end, stats, n_state=dae.n_phi,
+                     max_steps=self.options["max_steps"], progress=progress,
+                     has_event=steady_tol is not None, start=start)

@@ -64,7 +64,7 @@ class TVD(Integrator):
         t, phi = 0.0, np.array(phi0, dtype=float)
         out_t, out_y = [], []
         targets = list(t_eval)
-        prev_t, prev_crit = None, None
+        prev_t, prev_crit, prev_phi = None, None, None
         while True:
             while targets and targets[0] <= t:
                 out_t.append(targets.pop(0))
@@ -74,11 +74,20 @@ class TVD(Integrator):
             if steady_tol is not None:
                 crit = float(steady_criterion(model, dphi))
                 if crit <= steady_tol:
-                    ts = crossing_time([prev_t, t], [prev_crit, crit], steady_tol) if prev_t is not None else t
-                    out_t.append(t)
-                    out_y.append(phi.reshape(-1).copy())
+                    state = phi
+                    if prev_t is not None:  # crossing and state linear within the last step
+                        ts = crossing_time([prev_t, t], [prev_crit, crit], steady_tol)
+                        theta = (ts - prev_t) / (t - prev_t)
+                        state = prev_phi + theta * (phi - prev_phi)
+                        while out_t and out_t[-1] > ts:
+                            out_t.pop()
+                            out_y.pop()
+                    else:
+                        ts = t
+                    out_t.append(ts)
+                    out_y.append(state.reshape(-1).copy())
                     return self._finish(out_t, out_y, stats, start, ts)
-                prev_t, prev_crit = t, crit
+                prev_t, prev_crit, prev_phi = t, crit, phi
             if t >= t_end:
                 break
             if stats["steps"] >= self.options["max_steps"]:
