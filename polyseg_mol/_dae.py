@@ -33,7 +33,7 @@ from ._operators import (
 )
 
 
-def dae_form(model) -> "DAEForm":
+def dae_form(model) -> DAEForm:
     """The :class:`DAEForm` of ``model``, built and compiled once per model key."""
     from ._jax import model_key
 
@@ -43,7 +43,7 @@ def dae_form(model) -> "DAEForm":
     return _FORMS[key]
 
 
-_FORMS: dict[tuple, "DAEForm"] = {}
+_FORMS: dict[tuple, DAEForm] = {}
 
 
 class DAEForm:
