@@ -4,11 +4,12 @@ from __future__ import annotations
 
 from ._base import STAT_KEYS, Integrator, RawSolution
 from ._cvode import CVODEAdapter
+from ._diffrax import DiffraxAdapter
 from ._ida import IDAAdapter
 from ._scipy import ScipyAdapter
 from ._tvd import TVD
 
-_ADAPTERS: tuple[type[Integrator], ...] = (TVD, CVODEAdapter, IDAAdapter, ScipyAdapter)
+_ADAPTERS: tuple[type[Integrator], ...] = (TVD, CVODEAdapter, IDAAdapter, ScipyAdapter, DiffraxAdapter)
 
 METHODS: dict[str, type[Integrator]] = {name: cls for cls in _ADAPTERS for name in cls.names}
 
@@ -20,6 +21,9 @@ METHOD_DESCRIPTIONS = {
     "cvode-sparse": "SUNDIALS CVODE BDF, exact coloured-AD Jacobian, sparse LU (SuperLU_MT)",
     "cvode-gmres": "SUNDIALS CVODE BDF, GMRES with JAX Jacobian-vector products and a per-size banded preconditioner",
     "ida": "SUNDIALS IDA on the DAE with face mean sizes as algebraic unknowns, exact sparse Jacobian",
+    "diffrax-kvaerno5": "diffrax Kvaerno5 ESDIRK (JAX), block-tridiagonal Newton solve from coloured JVPs",
+    "diffrax-kencarp4": "diffrax KenCarp4 IMEX (JAX): advection explicit, diffusion implicit (per-size tridiagonal)",
+    "diffrax-tsit5": "diffrax Tsit5 explicit Runge-Kutta (JAX), adaptive",
     "scipy-bdf": "scipy solve_ivp BDF with the Jacobian sparsity pattern (finite differences)",
     "scipy-radau": "scipy solve_ivp Radau IIA with the Jacobian sparsity pattern (finite differences)",
     "scipy-lsoda": "scipy solve_ivp LSODA with the Jacobian bandwidths",

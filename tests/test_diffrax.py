@@ -1,0 +1,206 @@
+"""The diffrax adapter: accuracy against a tight TVD reference, conservation,
+steady-state event, loud failure, structured linear solvers, compile caching.
+
+Compilations dominate the run time (5-25 s each on a CPU), so every solve
+that a test needs is made once in a module-scoped fixture and shared.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("diffrax")
+pytest.importorskip("lineax")
+
+import polyseg_mol as pm  # noqa: E402
+from polyseg_mol import _integrators  # noqa: E402
+from polyseg_mol._integrators._diffrax import DENSE_MAX, DiffraxAdapter  # noqa: E402
+from polyseg_mol._model import model_and_initial_state  # noqa: E402
+
+METHODS = DiffraxAdapter.names
+RTOL = 1e-8
+
+
+@pytest.fixture(scope="module", autouse=True)
+def registered():
+    """Register the adapter unless the registry already serves it."""
+    mp = pytest.MonkeyPatch()
+    for name in METHODS:
+        if name not in _integrators.METHODS:
+            mp.setitem(_integrators.METHODS, name, DiffraxAdapter)
+    yield
+    mp.undo()
+
+
+@pytest.fixture(scope="module")
+def fig2():
+    return pm.Scene.builtin("paper-fig2")
+
+
+@pytest.fixture(scope="module")
+def reference(fig2):
+    return pm.solve(fig2, "tvd-ssprk3", cfl=0.05)
+
+
+@pytest.fixture(scope="module")
+def solutions(registered, fig2):
+    return {m: pm.solve(fig2, m, rtol=RTOL) for m in METHODS}
+
+
+@pytest.fixture(scope="module")
+def bidisperse():
+    """D = 0 bimixture of the paper's Fig. 4(a), nz = 20."""
+    return pm.Scene.builtin("fig4a")
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_agrees_with_tight_tvd_reference(method, solutions, reference):
+    r = solutions[method]
+    np.testing.assert_array_equal(r.t, [0.0, 2.0, 5.0, 25.0])
+    err = np.abs(r.phi - reference.phi).max(axis=(1, 2))
+    assert err.max() < 1e-4, err
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_conserves_mass_and_partition(method, solutions):
+    r = solutions[method]
+    mass = r.model.mass(r.phi)
+    assert np.abs(mass - mass[0]).max() < 1e-10
+    assert np.abs(r.model.partition(r.phi) - 1.0).max() < 1e-10
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_stats_are_unified(method, solutions):
+    s = solutions[method].stats
+    assert set(s) >= set(_integrators.STAT_KEYS)
+    assert s["steps"] > 0 and s["rejected_steps"] >= 0
+    assert s["wall_time"] > 0 and s["compile_time"] >= 0
+    if method == "diffrax-tsit5":
+        assert s["jac_evals"] == 0
+        assert s["rhs_evals"] == 6 * (s["steps"] + s["rejected_steps"]) + 2
+    else:
+        assert s["jac_evals"] == s["steps"] + s["rejected_steps"]
+        assert s["rhs_evals"] is None and s["linear_solves"] is None  # not exposed by diffrax
+
+
+def test_rhs_formula_matches_exact_count(solutions, fig2):
+    """Tsit5's formula against host-callback counting of every evaluation."""
+    counted = pm.solve(fig2, "diffrax-tsit5", rtol=RTOL, count_evals=True)
+    assert counted.stats["steps"] == solutions["diffrax-tsit5"].stats["steps"]
+    assert counted.stats["rhs_evals"] == solutions["diffrax-tsit5"].stats["rhs_evals"]
+
+
+def test_rerun_and_new_tolerances_do_not_recompile(solutions, fig2):
+    again = pm.solve(fig2, "diffrax-tsit5", rtol=RTOL)
+    assert again.stats["compile_time"] == 0.0
+    np.testing.assert_array_equal(again.phi, solutions["diffrax-tsit5"].phi)
+    looser = pm.solve(fig2, "diffrax-tsit5", rtol=1e-5, atol=1e-7)
+    assert looser.stats["compile_time"] == 0.0
+    assert looser.stats["steps"] < again.stats["steps"]
+
+
+@pytest.fixture(scope="module")
+def steady(registered, bidisperse):
+    ts = pm.segregation_time(bidisperse)  # the paper's TVD scheme
+    return ts, {m: pm.solve(bidisperse, m, rtol=RTOL, steady_tol=0.01) for m in METHODS}
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_steady_event_matches_segregation_time(method, steady):
+    ts_tvd, results = steady
+    r = results[method]
+    assert math.isfinite(ts_tvd) and r.t_steady is not None
+    assert abs(r.t_steady - ts_tvd) < 0.03 * ts_tvd
+    # outputs after the event are dropped; the state at t_steady is appended
+    assert r.t[-1] == r.t_steady and np.all(np.diff(r.t) > 0)
+    assert np.all(r.t[:-1] < r.t_steady)
+    assert r.steady_criterion[-1] == pytest.approx(0.01, rel=1e-6)
+
+
+def test_steady_times_agree_between_methods(steady):
+    _, results = steady
+    times = [results[m].t_steady for m in METHODS]
+    assert max(times) - min(times) < 1e-4 * min(times)
+
+
+def test_failure_is_loud(fig2):
+    with pytest.raises(pm.SolverError) as info:
+        pm.solve(fig2, "diffrax-tsit5", max_steps=5)
+    err = info.value
+    assert err.method == "diffrax-tsit5"
+    assert 0.0 < err.t_reached < fig2.t_end
+    assert err.stats["steps"] == 5
+    assert "max_steps" in err.suggestion
+
+
+def test_nonfinite_initial_state_fails_loudly(fig2):
+    model, phi0 = model_and_initial_state(fig2)
+    phi0 = phi0.copy()
+    phi0[3, 4] = np.nan
+    with pytest.raises(pm.SolverError, match="not finite") as info:
+        DiffraxAdapter(model, "diffrax-tsit5").integrate(phi0, fig2.output_times, fig2.t_end)
+    assert info.value.t_reached == 0.0
+
+
+def test_progress_is_reported(fig2):
+    seen = []
+    pm.solve(fig2, "diffrax-tsit5", progress=seen.append)
+    assert len(seen) > 5
+    assert all(0.0 <= t <= fig2.t_end for t in seen) and seen[-1] == fig2.t_end
+    assert np.all(np.diff(seen) >= 0)
+
+
+def test_options_are_checked(fig2):
+    model, _ = model_and_initial_state(fig2)
+    with pytest.raises(ValueError, match="cfl"):
+        DiffraxAdapter(model, "diffrax-kvaerno5", cfl=0.5)
+    with pytest.raises(ValueError, match="linear_solver"):
+        DiffraxAdapter(model, "diffrax-kvaerno5", linear_solver="lu")
+    with pytest.raises(ValueError, match="max_steps"):
+        DiffraxAdapter(model, "diffrax-kvaerno5", max_steps=0)
+    big, _ = model_and_initial_state(fig2.replace(nz=DENSE_MAX // fig2.n_sizes + 10))
+    with pytest.raises(ValueError, match="dense"):
+        DiffraxAdapter(big, "diffrax-kvaerno5", linear_solver="dense")
+    DiffraxAdapter(big, "diffrax-kvaerno5")  # the structured default is fine
+
+
+@pytest.mark.parametrize("nz", [20, 21])
+def test_structured_linear_solvers_are_exact(fig2, nz):
+    """Block-tridiagonal (sizes coupled) and per-size tridiagonal (diffusion) solves
+    of ``(I - g J) x = b`` against a dense solve, for even and odd ``nz``."""
+    import jax
+    import jax.numpy as jnp
+    import lineax as lx
+
+    from polyseg_mol._integrators._diffrax import _linear_solvers
+    from polyseg_mol._operators import diffusive_flux, divergence, tendency
+
+    SizeTridiagonal, BlockTridiagonal, _ = _linear_solvers()
+    model, phi0 = model_and_initial_state(fig2.replace(nz=nz, limiter="vanalbada"))
+    shape = (model.nz, model.ns)
+    y = jnp.asarray(phi0.reshape(-1)) + 0.01 * jnp.sin(jnp.arange(phi0.size))
+    cases = [
+        (lambda v: tendency(model, v.reshape(shape), jnp).reshape(-1),
+         BlockTridiagonal(nz=model.nz, ns=model.ns, count=False, r=2)),
+        (lambda v: divergence(model, diffusive_flux(model, v.reshape(shape)), jnp).reshape(-1),
+         SizeTridiagonal(nz=model.nz, ns=model.ns, count=False)),
+    ]
+    b = jnp.cos(jnp.arange(y.size) * 1.0)
+    k0 = jnp.full_like(y, 0.1)
+    for f, solver in cases:
+        def residual(k, args, f=f):
+            return k - f(y + 0.4 * k)
+
+        @jax.jit
+        def structured(b, residual=residual, solver=solver):
+            op = lx.linearise(lx.JacobianLinearOperator(residual, k0, None))
+            x, result, _ = solver.compute(solver.init(op, {}), b, {})
+            return x, result == lx.RESULTS.successful
+
+        x, ok = structured(b)
+        dense = np.asarray(jax.jit(jax.jacfwd(lambda k, residual=residual: residual(k, None)))(k0))
+        assert bool(ok)
+        np.testing.assert_allclose(np.asarray(x), np.linalg.solve(dense, np.asarray(b)), atol=1e-12)
