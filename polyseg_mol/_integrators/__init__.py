@@ -8,8 +8,9 @@ from ._diffrax import DiffraxAdapter
 from ._ida import IDAAdapter
 from ._scipy import ScipyAdapter
 from ._tvd import TVD
+from ._tvd_jax import TVDJax
 
-_ADAPTERS: tuple[type[Integrator], ...] = (TVD, CVODEAdapter, IDAAdapter, ScipyAdapter, DiffraxAdapter)
+_ADAPTERS: tuple[type[Integrator], ...] = (TVD, TVDJax, CVODEAdapter, IDAAdapter, ScipyAdapter, DiffraxAdapter)
 
 METHODS: dict[str, type[Integrator]] = {name: cls for cls in _ADAPTERS for name in cls.names}
 
@@ -17,6 +18,9 @@ METHOD_DESCRIPTIONS = {
     "tvd": "explicit forward Euler on the limited flux (the paper's scheme, eq. 4.1)",
     "tvd-ssprk2": "explicit SSPRK(2,2), TVD at the same step bound",
     "tvd-ssprk3": "explicit SSPRK(3,3), TVD at the same step bound",
+    "tvd-jax": "the paper's forward-Euler TVD scheme with the whole time loop compiled by JAX",
+    "tvd-ssprk2-jax": "SSPRK(2,2) TVD with the whole time loop compiled by JAX",
+    "tvd-ssprk3-jax": "SSPRK(3,3) TVD with the whole time loop compiled by JAX",
     "cvode": "SUNDIALS CVODE BDF, banded difference-quotient Jacobian",
     "cvode-sparse": "SUNDIALS CVODE BDF, exact coloured-AD Jacobian, sparse LU (SuperLU_MT)",
     "cvode-gmres": "SUNDIALS CVODE BDF, GMRES with JAX Jacobian-vector products and a per-size banded preconditioner",
