@@ -44,13 +44,17 @@ class TVD(Integrator):
 
     names = tuple(_SCHEMES)
     defaults = {"cfl": 0.4, "max_steps": 10_000_000}
+    schemes = _SCHEMES
 
     def __init__(self, model, method, **options):
         super().__init__(model, method, **options)
         cfl = self.options["cfl"]
         if isinstance(cfl, bool) or not isinstance(cfl, (int, float)) or not 0 < cfl <= 1:
             raise ValueError(f"option 'cfl' must be a number in (0, 1], got {cfl!r}")
-        self.stages = _SCHEMES[method]
+        steps = self.options["max_steps"]
+        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
+            raise ValueError(f"option 'max_steps' must be a non-negative integer, got {steps!r}")
+        self.stages = self.schemes[method]
 
     def stable_step(self, speed):
         dz = self.model.grid.dz

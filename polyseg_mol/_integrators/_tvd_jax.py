@@ -42,8 +42,8 @@ import numpy as np
 from .._diagnostics import crossing_time
 from .._errors import SolverError
 from .._jax import jax_modules, model_key
-from ._base import Integrator, RawSolution, empty_stats
-from ._tvd import _SCHEMES
+from ._base import RawSolution, empty_stats
+from ._tvd import _SCHEMES, TVD
 
 _JAX_SCHEMES = {f"{name}-jax": stages for name, stages in _SCHEMES.items()}
 PROGRESS_EVERY = 200  # steps between progress(t) calls, as in the numpy loop
@@ -145,32 +145,17 @@ def _program(key, method, n_out, has_steady, has_progress):
     return jax.jit(run).lower(*args).compile()
 
 
-class TVDJax(Integrator):
+class TVDJax(TVD):
     """Compiled explicit TVD integrators: ``tvd-jax``, ``tvd-ssprk2-jax``, ``tvd-ssprk3-jax``.
 
     The same schemes, steps and outputs as ``tvd``, ``tvd-ssprk2`` and
     ``tvd-ssprk3``, with the time loop compiled by JAX.
 
-    Options
-    -------
-    cfl : float
-        Fraction of the stable step, in (0, 1]; default 0.4.
-    max_steps : int
-        Steps allowed before giving up; default 10 000 000.
+    Options as for :class:`~._tvd.TVD`.
     """
 
     names = tuple(_JAX_SCHEMES)
-    defaults = {"cfl": 0.4, "max_steps": 10_000_000}
-
-    def __init__(self, model, method, **options):
-        super().__init__(model, method, **options)
-        cfl = self.options["cfl"]
-        if isinstance(cfl, bool) or not isinstance(cfl, (int, float)) or not 0 < cfl <= 1:
-            raise ValueError(f"option 'cfl' must be a number in (0, 1], got {cfl!r}")
-        steps = self.options["max_steps"]
-        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
-            raise ValueError(f"option 'max_steps' must be a non-negative integer, got {steps!r}")
-        self.stages = _JAX_SCHEMES[method]
+    schemes = _JAX_SCHEMES
 
     def integrate(self, phi0, t_eval, t_end, *, steady_tol=None, progress=None):
         jax, jnp = jax_modules()
