@@ -39,7 +39,6 @@ Run from the repository root::
 from __future__ import annotations
 
 import argparse
-import concurrent.futures as cf
 import hashlib
 import math
 import multiprocessing as mp
@@ -322,10 +321,35 @@ def method_task(task):
     return out
 
 
-def in_child(fn, task):
+def _child_main(conn, fn, task):
+    try:
+        conn.send(("ok", fn(task)))
+    except BaseException as exc:  # report, don't hang the parent
+        conn.send(("error", repr(exc)[:300]))
+    finally:
+        conn.close()
+
+
+def in_child(fn, task, timeout=None):
+    """``fn(task)`` in a fresh spawned process; ``TimeoutError`` after ``timeout`` seconds."""
     ctx = mp.get_context("spawn")
-    with cf.ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
-        return pool.submit(fn, task).result()
+    recv, send = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_child_main, args=(send, fn, task))
+    proc.start()
+    send.close()
+    try:
+        if not recv.poll(timeout):
+            raise TimeoutError(f"no result after {timeout:.0f}s")
+        status, value = recv.recv()
+    except EOFError:
+        status, value = "error", f"the process died (exit code {proc.exitcode})"
+    finally:
+        if proc.is_alive() and not recv.poll(0):
+            proc.terminate()  # only this child, by its handle
+        proc.join(10)
+    if status != "ok":
+        raise RuntimeError(value)
+    return value
 
 
 # -- reference -----------------------------------------------------------------------------
@@ -392,8 +416,8 @@ def main_study(args, methods):
                     budget=(args.anchor_budget if method == ANCHOR else args.tvd_budget)
                     if is_explicit(method) else args.search_budget)
         try:
-            rows[method] = in_child(method_task, task)
-        except Exception as exc:  # a crash of the child (e.g. out of memory) is a result too
+            rows[method] = in_child(method_task, task, timeout=args.method_timeout)
+        except (TimeoutError, RuntimeError) as exc:  # a crash or hang of the child is a result too
             rows[method] = {"reached": False, "result": None, "note": f"crashed: {exc!r}"[:160]}
             log(f"    {method}: {rows[method]['note']}")
 
@@ -563,9 +587,18 @@ def big_task(task):
     jax_modules()
     scene = scene_for(task["nz"], task["ns"], task["t_end"], task["limiter"])
     base = rss_mb()
-    r = run_once(scene, task["method"], outputs(task["t_end"]), None,
+    start, last = time.perf_counter(), [0.0]
+
+    def progress(t):  # a line a minute, so a slow run shows how far it got
+        now = time.perf_counter() - start
+        if now - last[0] >= 60.0:
+            last[0] = now
+            log(f"    t = {t:.4g} of {task['t_end']:g} after {now:.0f}s")
+
+    r = run_once(scene, task["method"], outputs(task["t_end"]), None, progress=progress,
                  **adaptive_options(task["rtol"]))
     r.pop("phi", None)
+    r.pop("options", None)  # holds the progress callback, which does not pickle
     r["rss_peak"], r["rss_base"] = rss_mb(), base
     return r
 
@@ -574,8 +607,12 @@ def big(args, rtol):
     nz, ns = args.big_nz, args.big_ns
     log(f"\n## Big: nz={nz}, ns={ns} (N={nz * ns}), cvode-gmres rtol={rtol:.1e}, t_end={args.t_end:g}, "
         "fresh process\n")
-    r = in_child(big_task, dict(nz=nz, ns=ns, t_end=args.t_end, limiter=args.limiter,
-                                method="cvode-gmres", rtol=rtol))
+    try:
+        r = in_child(big_task, dict(nz=nz, ns=ns, t_end=args.t_end, limiter=args.limiter,
+                                    method="cvode-gmres", rtol=rtol), timeout=args.big_timeout)
+    except (TimeoutError, RuntimeError) as exc:
+        log(f"  FAIL: cvode-gmres did not finish: {exc} (--big-timeout {args.big_timeout:.0f}s)")
+        return
     if not r["ok"]:
         log(f"  FAIL: cvode-gmres did not finish: {r['reason']}")
         return
@@ -641,6 +678,8 @@ def parse(argv=None):
                     help=f"adaptive runs under {REPEAT_BELOW:g}s at the chosen setting: fastest of this many")
     ap.add_argument("--search-budget", type=float, default=240.0,
                     help="seconds of solves after which a tolerance search stops")
+    ap.add_argument("--method-timeout", type=float, default=1200.0,
+                    help="seconds after which one method's process in the main study is stopped")
     ap.add_argument("--cache-dir", default=os.path.join(tempfile.gettempdir(), "polyseg_bench"))
     ap.add_argument("--main", action="store_true", help="run the main study")
     ap.add_argument("--scaling-nz", action="store_true")
@@ -657,6 +696,8 @@ def parse(argv=None):
     ap.add_argument("--scaling-ns-nz", type=int, default=200)
     ap.add_argument("--big-nz", type=int, default=1000)
     ap.add_argument("--big-ns", type=int, default=100)
+    ap.add_argument("--big-timeout", type=float, default=600.0,
+                    help="seconds after which the --big run is stopped and reported as not finished")
     ap.add_argument("--quick", action="store_true", help="tiny smoke run (< 1 min)")
     args = ap.parse_args(argv)
     if args.quick:
