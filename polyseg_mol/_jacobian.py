@@ -26,6 +26,11 @@ def sizes_coupled(model) -> bool:
     return model.has_segregation
 
 
+def half_bandwidth(model) -> int:
+    """Lower (= upper) half-bandwidth of the Jacobian in the z-major layout."""
+    return stencil_radius(model) * model.ns + (model.ns - 1 if sizes_coupled(model) else 0)
+
+
 @dataclass(frozen=True)
 class Structure:
     """Sparsity, bandwidths and a column colouring of the RHS Jacobian."""
@@ -69,7 +74,7 @@ def structure(model) -> Structure:
     pattern = sp.csc_matrix((np.ones(rows.size, dtype=bool), (rows, cols)), shape=(n, n))
     pattern.sum_duplicates()
     pattern.sort_indices()
-    band = r * ns + (ns - 1 if coupled else 0)
+    band = half_bandwidth(model)
     period = 2 * r + 1
     if coupled:
         colours = (cell % period) * ns + size

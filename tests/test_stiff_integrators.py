@@ -57,23 +57,29 @@ STIFF = [_method_param(m) for m in CANDIDATES]
 def _preconditioner_error(model, gamma=0.3, seed=5):
     """How far ``P^-1 r`` of cvode-gmres is from keeping what ``(I - gamma J)^-1 r`` keeps.
 
-    ``J`` conserves the mass of every size (divergence form) and, with the consistent flux,
-    the partition of unity of every cell, so the exact inverse keeps the per-size sums and
-    the per-cell ``w``-sums of ``r``.  Returns the two largest relative discrepancies.
+    The exact inverse is a dense solve with the coloured-AD Jacobian.  ``J``
+    conserves the mass of every size (divergence form), so ``A^-1`` keeps the
+    per-size sums of ``r``; with the consistent flux the per-cell ``w``-sums
+    of ``A^-1 r`` are those of the diffusion of the sums alone, which ``P^-1``
+    must reproduce.  Returns the two largest discrepancies relative to
+    ``max |r|``.
     """
     from polyseg_mol._integrators._cvode import SeparablePreconditioner
+    from polyseg_mol._jacobian import ColouredJacobian
     from polyseg_mol._mixture import initial_phi
 
     rng = np.random.default_rng(seed)
     pre = SeparablePreconditioner(model)
     phi = initial_phi(pm.Scene.builtin("paper-fig2")) * (1 + 0.2 * rng.random((model.nz, model.ns)))
-    pre.setup((phi / (phi @ model.sizes.w)[:, None]).reshape(-1))
+    y = (phi / (phi @ model.sizes.w)[:, None]).reshape(-1)
+    pre.setup(y)
+    a = np.eye(model.n_unknowns) - gamma * ColouredJacobian(model).csc(y).toarray()
     r = rng.standard_normal(model.n_unknowns)
     z = pre.solve(r.copy(), gamma).reshape(model.nz, model.ns)
-    r = r.reshape(model.nz, model.ns)
+    exact = np.linalg.solve(a, r).reshape(model.nz, model.ns)
     scale = np.max(np.abs(r))
-    mass = np.max(np.abs(z.sum(axis=0) - r.sum(axis=0))) / scale
-    partition = np.max(np.abs(z @ model.sizes.w - r @ model.sizes.w)) / scale
+    mass = np.max(np.abs(z.sum(axis=0) - exact.sum(axis=0))) / scale
+    partition = np.max(np.abs(z @ model.sizes.w - exact @ model.sizes.w)) / scale
     return mass, partition
 
 
@@ -207,10 +213,23 @@ def test_cvode_gmres_conserves_on_a_short_run(outcome, fig2_scene):
     _assert_conserves(_gmres_short_run(outcome, fig2_scene))
 
 
+def test_cvode_gmres_steps_like_the_direct_solver(outcome, fig2_scene):
+    """An effective preconditioner: GMRES's inexact Newton costs no extra steps on Fig. 2.
+
+    With the exact cell sums (issue found on the refined scene: keeping the sums of ``r``
+    instead made the preconditioned operator stiff on the sum mode and doubled the steps),
+    cvode-gmres takes about the steps of cvode-sparse and a few Krylov iterations per step.
+    """
+    gmres = _fig2(outcome, fig2_scene, "cvode-gmres").stats
+    direct = _fig2(outcome, fig2_scene, "cvode-sparse").stats
+    assert gmres["steps"] <= 1.2 * direct["steps"], (gmres["steps"], direct["steps"])
+    assert gmres["linear_solves"] <= 3 * gmres["steps"], gmres
+
+
 def test_gmres_preconditioner_keeps_what_the_exact_inverse_keeps(fig2_scene):
     mass, partition = _preconditioner_error(pm.Model.from_scene(fig2_scene))
     assert mass <= 1e-12, f"P^-1 changes the per-size mass by {mass:.3g} (relative)"
-    assert partition <= 1e-12, f"P^-1 changes the per-cell w-sums by {partition:.3g} (relative)"
+    assert partition <= 1e-12, f"P^-1 gets the per-cell w-sums wrong by {partition:.3g} (relative)"
 
 
 # -- steady state ------------------------------------------------------------------

@@ -16,7 +16,7 @@ import time
 import numpy as np
 from scipy.linalg import solve_banded
 
-from .._jacobian import ColouredJacobian, stencil_radius, structure
+from .._jacobian import ColouredJacobian, half_bandwidth, stencil_radius, structure
 from .._jax import compiled, jax_modules, warm
 from ._base import Integrator, empty_stats
 from ._stepping import drive, steady_event
@@ -43,6 +43,7 @@ class SeparablePreconditioner:
         self._to_sm = (np.tile(np.arange(self.ns), self.nz) * self.nz + cell)
         self._from_sm = np.argsort(self._to_sm)
         self._w = model.sizes.w
+        self._diffusion = model.D / model.grid.dz**2 if model.has_diffusion else 0.0
         rows, cols, picks, band_rows = [], [], [], []
         for d in range(-self.r, self.r + 1):
             src = cell + d
@@ -66,19 +67,33 @@ class SeparablePreconditioner:
         self.n_setups += 1
 
     def solve(self, rvec, gamma):
-        """Solve ``P z = r``, then fix ``sum_j w_j z_ij`` to ``sum_j w_j r_ij``.
+        """Solve ``P z = r``, then give each cell's sum ``S = sum_j w_j z_ij`` its exact value.
 
-        The RHS conserves ``sum_j w_j phi_j`` for every state, so ``J`` maps
-        into ``sum_j w_j v_ij = 0`` and the exact solution of
-        ``(I - gamma J) z = r`` keeps each cell's weighted sum of ``r``;
-        ``J_sep`` does not, and the correction restores it, so that GMRES's
-        inexact corrections keep the partition of unity too.
+        With the consistent flux the advective fluxes of all classes sum to
+        zero at every face for every state, so the cell sums obey pure diffusion, ``dS/dt = D L S``
+        (``L`` the discrete Neumann Laplacian), and ``(I - gamma J) z = r``
+        implies ``(I - gamma D L) S(z) = S(r)``.  ``J_sep`` misses this
+        (freezing the face means breaks the zero sum), so the sums of the
+        banded solution are replaced by the solution of that tridiagonal
+        system, subtracting the same amount from every class of a cell.  The
+        correction sums to zero over the column, so each class keeps the
+        column sum of ``r``, as ``P`` does; the preconditioned operator is the
+        identity on the sum mode, and GMRES's corrections keep the partition
+        of unity and every class's mass to round-off.
         """
         ab = -gamma * self._ab
         ab[self.r] += 1.0
         z = solve_banded((self.r, self.r), ab, rvec[self._from_sm], check_finite=False)[self._to_sm]
         z = z.reshape(self.nz, self.ns)
-        z -= ((z - rvec.reshape(z.shape)) @ self._w / self._w.sum())[:, None]
+        sums = rvec.reshape(z.shape) @ self._w
+        if self._diffusion > 0 and self.nz > 1:
+            k = gamma * self._diffusion
+            tri = np.empty((3, self.nz))
+            tri[0], tri[2] = -k, -k
+            tri[1] = 1.0 + 2.0 * k
+            tri[1, [0, -1]] = 1.0 + k
+            sums = solve_banded((1, 1), tri, sums, check_finite=False)
+        z -= ((z @ self._w - sums) / self._w.sum())[:, None]
         return z.reshape(-1)
 
 
@@ -123,10 +138,11 @@ class CVODEAdapter(Integrator):
 
         opts = dict(method=self.options["lmm"], rtol=self.options["rtol"], atol=self.options["atol"],
                     max_num_steps=100_000)
-        st = structure(model)
         if self.method == "cvode":
-            opts.update(linsolver="band", lband=st.lband, uband=st.uband)
+            band = half_bandwidth(model)
+            opts.update(linsolver="band", lband=band, uband=band)
         elif self.method == "cvode-sparse":
+            st = structure(model)
             jac = ColouredJacobian(model, st)
             stats["compile_time"] += warm(jac.csc_data, y0)
 

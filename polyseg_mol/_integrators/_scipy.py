@@ -17,7 +17,7 @@ from scipy.optimize import brentq
 
 from .._diagnostics import steady_criterion
 from .._errors import SolverError
-from .._jacobian import structure
+from .._jacobian import half_bandwidth, structure
 from .._operators import tendency
 from ._base import Integrator, RawSolution, empty_stats
 
@@ -46,12 +46,11 @@ class ScipyAdapter(Integrator):
         def fun(t, y):
             return tendency(model, y.reshape(shape), np).reshape(-1)
 
-        st = structure(model)
         kw = dict(rtol=self.options["rtol"], atol=self.options["atol"])
         if self.method == "scipy-lsoda":
-            kw.update(lband=st.lband, uband=st.uband)
+            kw.update(lband=half_bandwidth(model), uband=half_bandwidth(model))
         else:
-            kw.update(jac_sparsity=st.pattern)
+            kw.update(jac_sparsity=structure(model).pattern)
         y0 = np.asarray(phi0, dtype=float).reshape(-1)
         solver = _CLASSES[self.method](fun, 0.0, y0, t_end, **kw)
         crit = lambda y: steady_criterion(model, fun(0.0, y).reshape(shape)) - steady_tol  # noqa: E731
