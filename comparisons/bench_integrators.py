@@ -13,7 +13,7 @@ Studies (all by default; pick some with the flags):
                   method the loosest setting that reaches ``max |phi - ref| <=
                   --target`` at t = 2, 5, 25: ``rtol`` (``atol = rtol * 1e-3``)
                   for adaptive methods, searched by decades from 1e-3 then
-                  refined once by half a decade; ``cfl`` for the explicit TVD
+                  refined by two bisections to a quarter decade; ``cfl`` for the explicit TVD
                   schemes (see ``tune_explicit``).  Each method runs in a fresh
                   process (multiprocessing "spawn"), which gives its peak memory
                   as its VmHWM (peak RSS of the process image).
@@ -57,6 +57,7 @@ DEFAULT_METHODS = ("tvd-jax", "tvd", "cvode", "cvode-sparse", "cvode-gmres", "sc
 ANCHOR, BASELINE = "tvd-jax", "scipy-bdf"
 PAPER_OUTPUTS = (0.0, 2.0, 5.0, 25.0)
 RTOLS = tuple(10.0 ** -k for k in range(3, 12))  # 1e-3 ... 1e-11
+REFINE_STEPS = 2  # bisections of log(rtol) after the decade search: a quarter decade
 ATOL_FACTOR = 1e-3
 TVD_CFL = 0.4
 TVD_ORDER = {"tvd": 1, "tvd-ssprk2": 2, "tvd-ssprk3": 3}
@@ -166,7 +167,7 @@ def log(msg):
 
 
 def tune_adaptive(scene, method, ref, target, budget, repeat=1):
-    """Loosest rtol in 1e-3 ... 1e-11 (decades, then one half-decade) reaching ``target``."""
+    """Loosest rtol in 1e-3 ... 1e-11 (decades, then ``REFINE_STEPS`` bisections) reaching ``target``."""
     t_eval = outputs(scene.t_end)
     tries, spent, chosen, failing = [], 0.0, None, None
     compile_time = None
@@ -185,14 +186,20 @@ def tune_adaptive(scene, method, ref, target, budget, repeat=1):
         if spent > budget:
             log(f"    {method}: search budget {budget:.0f}s spent")
             break
-    if chosen is not None and failing is not None and spent <= budget:
+    # bisect log(rtol) between the last failing and the first passing decade, REFINE_STEPS times
+    for _ in range(REFINE_STEPS):
+        if chosen is None or failing is None or spent > budget:
+            break
         mid = math.sqrt(failing * chosen["options"]["rtol"])
         r = run_once(scene, method, t_eval, ref, **adaptive_options(mid))
+        spent += r["wall"] + r.get("compile", 0.0)
         tries.append(r)
         log(f"    {method:18s} rtol={mid:.1e}: " + (f"err={r['err']:.2e} wall={r['wall']:.2f}s"
                                                     if r["ok"] else f"FAILED ({r['reason']})"))
         if r["ok"] and r["err"] <= target:
             chosen = r
+        else:
+            failing = mid
     if chosen is not None:
         # time the chosen setting again (warm), keep the fastest of ``repeat`` runs; the first
         # (cold) run of the search never counts

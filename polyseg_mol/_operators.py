@@ -25,6 +25,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 R_CLIP = 1e12  # |r| beyond which every limiter is on its plateau
 TINY_FACE_MASS = 1e-300
 
@@ -89,6 +91,23 @@ def _moments(phi, model):
     return m, sm, rm
 
 
+SCAN_BELOW = 128  # classes below which XLA gets a prefix scan instead of its cumsum
+
+
+def _cumsum_last(a, xp):
+    """Cumulative sum along the last axis.
+
+    XLA on CPU lowers ``cumsum`` to a windowed reduction, which is slower than
+    a parallel prefix scan on short axes: measured on (2, 199, n) arrays,
+    90 vs 160 us at n = 40 and 375 vs 420 us at 120, but 490 vs 300 us at 160.
+    """
+    if xp.__name__.startswith("jax") and a.shape[-1] < SCAN_BELOW:
+        from jax.lax import associative_scan
+
+        return associative_scan(xp.add, a, axis=a.ndim - 1)
+    return xp.cumsum(a, axis=-1)
+
+
 def _rising_consistently(model, minus, plus, xp):
     """Which classes rise through each face, consistently with the face mean.
 
@@ -104,20 +123,18 @@ def _rising_consistently(model, minus, plus, xp):
     """
     order, kappa = model.kappa_order, model.kappa
     w = model.sizes.w
-    num_w = (w * model.sizes.s)[order]
-    den_w = (w * model.density)[order] if model.density is not None else w[order]
-    mi, pl = minus[:, order], plus[:, order]
-
-    def below(a):  # sum over k < J
-        return xp.cumsum(a, axis=1) - a
-
-    def at_or_above(a):  # sum over k >= J
-        return xp.flip(xp.cumsum(xp.flip(a, axis=1), axis=1), axis=1)
-
-    num = below(pl * num_w) + at_or_above(mi * num_w)
-    den = below(pl * den_w) + at_or_above(mi * den_w)
-    rising_sorted = xp.cumsum(num - kappa * den <= 0, axis=1) > 0
-    return rising_sorted[:, model.kappa_inverse]
+    weights = xp.stack([(w * model.sizes.s)[order],
+                        (w * model.density)[order] if model.density is not None else w[order]])
+    sorted_already = bool(np.all(order == np.arange(model.ns)))
+    mi, pl = (minus, plus) if sorted_already else (minus[:, order], plus[:, order])
+    # N(J), M(J): classes k < J taken from above (plus), k >= J from below (minus), as
+    # sum_k minus_k + sum_{k<J} (plus_k - minus_k): one cumulative sum for both moments
+    step = (pl - mi)[None] * weights[:, None, :]
+    moments = (mi @ weights.T).T[:, :, None] + _cumsum_last(step, xp) - step
+    consistent = moments[0] - kappa * moments[1] <= 0
+    first = xp.where(xp.any(consistent, axis=1), xp.argmax(consistent, axis=1), model.ns)
+    rising_sorted = xp.arange(model.ns)[None, :] >= first[:, None]
+    return rising_sorted if sorted_already else rising_sorted[:, model.kappa_inverse]
 
 
 def face_composition(model, phi, xp):

@@ -75,7 +75,8 @@ def _preconditioner_error(model, gamma=0.3, seed=5):
     pre.setup(y)
     a = np.eye(model.n_unknowns) - gamma * ColouredJacobian(model).csc(y).toarray()
     r = rng.standard_normal(model.n_unknowns)
-    z = pre.solve(r.copy(), gamma).reshape(model.nz, model.ns)
+    pre.factor(gamma)
+    z = pre.solve(r.copy()).reshape(model.nz, model.ns)
     exact = np.linalg.solve(a, r).reshape(model.nz, model.ns)
     scale = np.max(np.abs(r))
     mass = np.max(np.abs(z.sum(axis=0) - exact.sum(axis=0))) / scale
@@ -194,6 +195,16 @@ def test_cvode_sparse_uses_the_coloured_jacobian(outcome, fig2_scene):
     assert jac > 0
     # N-column difference quotients would cost N RHS evaluations per Jacobian
     assert rhs < n * jac, f"rhs_evals {rhs} >= N * jac_evals = {n * jac}"
+
+
+def test_cvode_band_counts_its_difference_quotient_jacobians(outcome, fig2_scene):
+    """SUNDIALS' band DQ Jacobian costs ``lband + uband + 1`` RHS calls, all counted."""
+    from polyseg_mol._jacobian import half_bandwidth
+
+    r = _fig2(outcome, fig2_scene, "cvode")
+    jac, rhs = r.stats["jac_evals"], r.stats["rhs_evals"]
+    assert jac > 0
+    assert rhs >= r.stats["steps"] + jac * (2 * half_bandwidth(r.model) + 1)
 
 
 def _gmres_short_run(outcome, fig2_scene):

@@ -14,7 +14,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from scipy.linalg import solve_banded
+from scipy.linalg.lapack import dgbtrf, dgbtrs, dgttrf, dgttrs
 
 from .._jacobian import ColouredJacobian, half_bandwidth, stencil_radius, structure
 from .._jax import compiled, jax_modules, warm
@@ -23,9 +23,13 @@ from ._stepping import drive, steady_event
 
 
 class SeparablePreconditioner:
-    """``P = I - gamma J_sep`` solved as one banded system in size-major order.
+    """``P = I - gamma J_sep`` factored as one banded system in size-major order.
 
-    ``J_sep`` (sizes decoupled) is exact from ``2r + 1`` coloured JVPs.
+    ``J_sep`` (sizes decoupled) is exact from ``2r + 1`` coloured JVPs
+    (:meth:`setup`); :meth:`factor` forms and LU-factors ``P`` for a
+    ``gamma`` (LAPACK ``gbtrf``), and :meth:`solve` applies ``P^-1``.
+    CVODE refactors through the set-up callback whenever ``gamma`` has changed
+    by more than its threshold, as for a stored Newton matrix.
     """
 
     def __init__(self, model):
@@ -41,7 +45,6 @@ class SeparablePreconditioner:
         self._jvp = compiled(model, "jvp_batch_separable")
         # size-major position of z-major index k = i*ns + j is j*nz + i
         self._to_sm = (np.tile(np.arange(self.ns), self.nz) * self.nz + cell)
-        self._from_sm = np.argsort(self._to_sm)
         self._w = model.sizes.w
         self._diffusion = model.D / model.grid.dz**2 if model.has_diffusion else 0.0
         rows, cols, picks, band_rows = [], [], [], []
@@ -61,39 +64,49 @@ class SeparablePreconditioner:
         self.n_setups = 0
 
     def setup(self, y):
+        """Evaluate ``J_sep`` at ``y``."""
         compressed = np.asarray(self._jvp(y, self._seeds))
         self._ab[:] = 0.0
         self._ab[self._band_rows, self._cols] = compressed[self._rows, self._picks]
         self.n_setups += 1
 
-    def solve(self, rvec, gamma):
-        """Solve ``P z = r``, then give each cell's sum ``S = sum_j w_j z_ij`` its exact value.
+    def factor(self, gamma):
+        """LU-factor ``P`` and the cell-sum operator ``I - gamma D L`` (see :meth:`solve`)."""
+        r = self.r
+        ab = np.zeros((3 * r + 1, self._ab.shape[1]))
+        ab[r:] = -gamma * self._ab
+        ab[2 * r] += 1.0
+        # a singular P (gbtrf info > 0) gives non-finite solves, and CVODE's linear solve fails
+        self._lu, self._piv, _ = dgbtrf(ab, r, r, overwrite_ab=True)
+        k = gamma * self._diffusion
+        diag = np.full(self.nz, 1.0 + 2.0 * k)
+        diag[[0, -1]] = 1.0 + k
+        if self.nz == 1:
+            diag[:] = 1.0
+        off = np.full(self.nz - 1, -k)
+        self._sum_lu = dgttrf(off, diag, off.copy())
+
+    def solve(self, rvec):
+        """Apply ``P^-1``, then give each cell's sum ``S = sum_j w_j z_ij`` its exact value.
 
         With the consistent flux the advective fluxes of all classes sum to
-        zero at every face for every state, so the cell sums obey pure diffusion, ``dS/dt = D L S``
-        (``L`` the discrete Neumann Laplacian), and ``(I - gamma J) z = r``
-        implies ``(I - gamma D L) S(z) = S(r)``.  ``J_sep`` misses this
-        (freezing the face means breaks the zero sum), so the sums of the
-        banded solution are replaced by the solution of that tridiagonal
-        system, subtracting the same amount from every class of a cell.  The
-        correction sums to zero over the column, so each class keeps the
-        column sum of ``r``, as ``P`` does; the preconditioned operator is the
-        identity on the sum mode, and GMRES's corrections keep the partition
-        of unity and every class's mass to round-off.
+        zero at every face for every state, so the cell sums obey pure
+        diffusion, ``dS/dt = D L S`` (``L`` the discrete Neumann Laplacian),
+        and ``(I - gamma J) z = r`` implies ``(I - gamma D L) S(z) = S(r)``.
+        ``J_sep`` misses this (freezing the face means breaks the zero sum),
+        so the sums of the banded solution are replaced by the solution of
+        that tridiagonal system, subtracting the same amount from every class
+        of a cell.  The correction sums to zero over the column, so each class
+        keeps the column sum of ``r``, as ``P`` does; the preconditioned
+        operator is the identity on the sum mode, and GMRES's corrections keep
+        the partition of unity and every class's mass to round-off.
         """
-        ab = -gamma * self._ab
-        ab[self.r] += 1.0
-        z = solve_banded((self.r, self.r), ab, rvec[self._from_sm], check_finite=False)[self._to_sm]
-        z = z.reshape(self.nz, self.ns)
-        sums = rvec.reshape(z.shape) @ self._w
-        if self._diffusion > 0 and self.nz > 1:
-            k = gamma * self._diffusion
-            tri = np.empty((3, self.nz))
-            tri[0], tri[2] = -k, -k
-            tri[1] = 1.0 + 2.0 * k
-            tri[1, [0, -1]] = 1.0 + k
-            sums = solve_banded((1, 1), tri, sums, check_finite=False)
-        z -= ((z @ self._w - sums) / self._w.sum())[:, None]
+        rz = rvec.reshape(self.nz, self.ns)
+        z, _ = dgbtrs(self._lu, self.r, self.r, rz.T.reshape(-1), self._piv)
+        z = z.reshape(self.ns, self.nz).T
+        dl, d, du, du2, ipiv, _ = self._sum_lu
+        sums, _ = dgttrs(dl, d, du, du2, ipiv, rz @ self._w)
+        z = z - ((z @ self._w - sums) / self._w.sum())[:, None]
         return z.reshape(-1)
 
 
@@ -163,16 +176,15 @@ class CVODEAdapter(Integrator):
                 Jv[:] = np.asarray(jvp(y, v))
 
             def psetup(t, y, yp, jok, jnew, gamma):
-                if jok:
-                    jnew[0] = 0
-                    return
-                pre.setup(y)
-                stats["jac_evals"] += 1
-                stats["rhs_evals"] += 2 * pre.r + 1
-                jnew[0] = 1
+                jnew[0] = 0 if jok else 1
+                if not jok:
+                    pre.setup(y)
+                    stats["jac_evals"] += 1
+                    stats["rhs_evals"] += 2 * pre.r + 1
+                pre.factor(gamma)
 
             def psolve(t, y, yp, rvec, zvec, gamma, delta, lr):
-                zvec[:] = pre.solve(rvec, gamma)
+                zvec[:] = pre.solve(rvec)
 
             opts.update(linsolver="gmres", krylov_dim=self.options["krylov_dim"],
                         jactimes=sun.cvode.CVODEJacTimes(None, jvsolve),
@@ -185,4 +197,4 @@ class CVODEAdapter(Integrator):
             stats["linear_solves"] = None  # not exposed for direct solvers
         return drive(solver, self.method, (y0,), t_eval, t_end, stats, n_state=y0.size,
                      max_steps=self.options["max_steps"], progress=progress,
-                     has_event=steady_tol is not None, start=start)
+                     has_event=steady_tol is not None, start=start, count_jacobians=self.method == "cvode")

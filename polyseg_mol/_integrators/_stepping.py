@@ -35,11 +35,13 @@ def steady_event(model, rhs_numpy, tol, counter):
 
 
 def drive(solver, method, y0, t_eval, t_end, stats, *, n_state, max_steps, progress, has_event,
-          start):
+          start, count_jacobians=False):
     """Step ``solver`` (CVODE or IDA) from 0 to ``t_end``, collecting outputs.
 
     Uses one-step mode so steps are counted and progress reported; outputs are
-    interpolated by the solver inside the last step.
+    interpolated by the solver inside the last step.  ``count_jacobians``
+    takes ``jac_evals`` from the solver (its own difference-quotient
+    Jacobians, which no callback of ours sees).
     """
     solver.init_step(0.0, *y0)
     out_t, out_y = [], []
@@ -53,6 +55,8 @@ def drive(solver, method, y0, t_eval, t_end, stats, *, n_state, max_steps, progr
         if stats["steps"] >= max_steps:
             _fail(method, t, stats, start, "too many steps", _SUGGESTIONS[-1])
         res = solver.step(t_end, method="onestep", tstop=t_end)
+        if count_jacobians:
+            stats["jac_evals"] = int(res.njev)
         if not res.success:
             _fail(method, t, stats, start, res.message, _SUGGESTIONS.get(res.status, "loosen rtol/atol"))
         if res.t > t:
