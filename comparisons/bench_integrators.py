@@ -328,6 +328,25 @@ def method_task(task):
     return out
 
 
+def paired_task(task):
+    """Child process: time two methods alternately, warm, ``rounds`` times each.
+
+    Both see the same load on a shared machine, so their ratio is steadier
+    than one of runs made minutes apart.
+    """
+    quiet()
+    register_local()
+    scene = scene_for(task["nz"], task["ns"], task["t_end"], task["limiter"])
+    t_eval = outputs(scene.t_end)
+    walls = {name: [] for name, _ in task["methods"]}
+    for name, options in task["methods"]:  # warm-up: compilation and first-call costs
+        run_once(scene, name, t_eval, None, **options)
+    for _ in range(task["rounds"]):
+        for name, options in task["methods"]:
+            walls[name].append(run_once(scene, name, t_eval, None, **options)["wall"])
+    return walls
+
+
 def _child_main(conn, fn, task):
     try:
         conn.send(("ok", fn(task)))
@@ -503,6 +522,20 @@ def main_study(args, methods):
                          f"{', extrapolated' if at04.get('extrapolated') else ''}; conservative)", s))
     if t_base:
         verdicts.append(("best >= 10x faster than scipy-bdf (at the target)", t_base / best_t))
+    base_row = rows.get(BASELINE)
+    if base_row and base_row["reached"] and best != BASELINE:
+        pair = [(best, rows[best]["result"]["options"]), (BASELINE, base_row["result"]["options"])]
+        task = dict(methods=pair, rounds=args.paired_rounds, nz=nz, ns=ns, t_end=T, limiter=args.limiter)
+        walls = in_child(paired_task, task, timeout=args.method_timeout)
+        fast = {name: min(w) for name, w in walls.items()}
+        per_round = sorted(b / a for a, b in zip(walls[best], walls[BASELINE], strict=True))
+        log(f"\npaired timing, one process, {args.paired_rounds} alternating warm rounds: "
+            + ", ".join(f"{name} {fmt_opts(opts)} fastest {fast[name]:.3g}s (all: "
+                        + " ".join(f"{w:.3g}" for w in walls[name]) + ")" for name, opts in pair)
+            + f"; ratio of fastest {fast[BASELINE] / fast[best]:.3g}, median of the rounds' ratios "
+              f"{per_round[len(per_round) // 2]:.3g}")
+        verdicts.append(("best >= 10x faster than scipy-bdf (at the target, paired timing)",
+                         fast[BASELINE] / fast[best]))
     for text, s in verdicts:
         log(f"  {'PASS' if s >= 10 else 'FAIL'}: {text}: {s:.3g}x")
     return rows, (best, rows[best]["result"]["options"].get("rtol"))
@@ -681,6 +714,8 @@ def parse(argv=None):
     ap.add_argument("--anchor-budget", type=float, default=150.0,
                     help="--tvd-budget for the anchor tvd-jax (about 450 lets it run at the target cfl "
                          "on the default scene: ~7 min on 2 busy cores)")
+    ap.add_argument("--paired-rounds", type=int, default=5,
+                    help="alternating warm runs of the best method and scipy-bdf in one process")
     ap.add_argument("--repeat", type=int, default=3,
                     help=f"adaptive runs under {REPEAT_BELOW:g}s at the chosen setting: fastest of this many")
     ap.add_argument("--search-budget", type=float, default=240.0,
@@ -712,7 +747,7 @@ def parse(argv=None):
         if args.methods == ",".join(DEFAULT_METHODS):
             args.methods = "tvd-jax,cvode-gmres,scipy-bdf"
         args.ref_rtol, args.tvd_budget, args.search_budget = 1e-10, 5.0, 10.0
-        args.anchor_budget, args.repeat = 5.0, 1
+        args.anchor_budget, args.repeat, args.paired_rounds = 5.0, 1, 2
         args.nz_list, args.ns_list, args.scaling_ns_nz = "20", "5,10", 20
         args.big_nz, args.big_ns = 40, 20
     args.nz_list = [int(x) for x in args.nz_list.split(",")]

@@ -176,11 +176,11 @@ class CVODEAdapter(Integrator):
                 Jv[:] = np.asarray(jvp(y, v))
 
             def psetup(t, y, yp, jok, jnew, gamma):
-                jnew[0] = 0 if jok else 1
-                if not jok:
+                if not jok:  # otherwise the stored J_sep is refactored with the new gamma
                     pre.setup(y)
                     stats["jac_evals"] += 1
                     stats["rhs_evals"] += 2 * pre.r + 1
+                jnew[0] = int(not jok)
                 pre.factor(gamma)
 
             def psolve(t, y, yp, rvec, zvec, gamma, delta, lr):
