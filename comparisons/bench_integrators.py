@@ -22,6 +22,11 @@ Studies (all by default; pick some with the flags):
 ``--scaling-ns``  nz = 200: wall time of the best implicit method for ns = 10 ... 160
                   at a fixed tolerance, and the exponent p of wall ~ ns^p.
 ``--big``         nz = 1000, ns = 100 with cvode-gmres: finishes? peak memory?
+``--diffrax``     ``diffrax-kvaerno5`` against ``cvode`` on ``paper-fig2`` (``--limiter``,
+                  default van Albada) at rtol 1e-8, timed alternately in one process.
+
+The main study also times the best method and ``scipy-bdf`` alternately in one
+process (``--paired-rounds``), so that both see the same load.
 
 Times are wall-clock seconds of ``polyseg_mol.solve`` measured outside it,
 less the compile time the method reports (JAX compilation), which is shown
@@ -30,7 +35,7 @@ are not run: their time is extrapolated from a run to t = 2 and labelled.
 
 Run from the repository root::
 
-    python comparisons/bench_integrators.py            # everything (~25 min on 2 cores)
+    python comparisons/bench_integrators.py            # everything (~20 min on 2 cores)
     python comparisons/bench_integrators.py --main
     python comparisons/bench_integrators.py --scaling-ns --best cvode-gmres --rtol 1e-5
     python comparisons/bench_integrators.py --quick    # smoke run, < 1 min
@@ -332,19 +337,41 @@ def paired_task(task):
     """Child process: time two methods alternately, warm, ``rounds`` times each.
 
     Both see the same load on a shared machine, so their ratio is steadier
-    than one of runs made minutes apart.
+    than one of runs made minutes apart.  The scene is the refined one of
+    ``scene_for`` or, with ``builtin``, that built-in scene with ``limiter``.
     """
+    import polyseg_mol as pm
+
     quiet()
     register_local()
-    scene = scene_for(task["nz"], task["ns"], task["t_end"], task["limiter"])
-    t_eval = outputs(scene.t_end)
+    if task.get("builtin"):
+        scene = pm.Scene.builtin(task["builtin"]).replace(limiter=task["limiter"])
+    else:
+        scene = scene_for(task["nz"], task["ns"], task["t_end"], task["limiter"])
+    t_eval = scene.output_times if task.get("builtin") else outputs(scene.t_end)
     walls = {name: [] for name, _ in task["methods"]}
+    compile_time = {}
     for name, options in task["methods"]:  # warm-up: compilation and first-call costs
-        run_once(scene, name, t_eval, None, **options)
+        compile_time[name] = run_once(scene, name, t_eval, None, **options).get("compile", 0.0)
     for _ in range(task["rounds"]):
         for name, options in task["methods"]:
             walls[name].append(run_once(scene, name, t_eval, None, **options)["wall"])
-    return walls
+    return {"walls": walls, "compile": compile_time}
+
+
+def paired_line(pair, out, rounds):
+    """One log line of :func:`paired_task`'s result; returns it and ``t(second) / t(first)``."""
+    (first, _), (second, _) = pair
+    walls = out["walls"]
+    fast = {name: min(w) for name, w in walls.items()}
+    per_round = sorted(b / a for a, b in zip(walls[first], walls[second], strict=True))
+    line = (f"paired timing, one process, {rounds} alternating warm rounds: "
+            + ", ".join(f"{name} {fmt_opts(opts)} fastest {fast[name]:.3g}s (all: "
+                        + " ".join(f"{w:.3g}" for w in walls[name])
+                        + f"; compile {out['compile'][name]:.2f}s)" for name, opts in pair)
+            + f"; ratio of fastest {fast[second] / fast[first]:.3g}, median of the rounds' ratios "
+              f"{per_round[len(per_round) // 2]:.3g}")
+    return line, fast[second] / fast[first]
 
 
 def _child_main(conn, fn, task):
@@ -526,16 +553,10 @@ def main_study(args, methods):
     if base_row and base_row["reached"] and best != BASELINE:
         pair = [(best, rows[best]["result"]["options"]), (BASELINE, base_row["result"]["options"])]
         task = dict(methods=pair, rounds=args.paired_rounds, nz=nz, ns=ns, t_end=T, limiter=args.limiter)
-        walls = in_child(paired_task, task, timeout=args.method_timeout)
-        fast = {name: min(w) for name, w in walls.items()}
-        per_round = sorted(b / a for a, b in zip(walls[best], walls[BASELINE], strict=True))
-        log(f"\npaired timing, one process, {args.paired_rounds} alternating warm rounds: "
-            + ", ".join(f"{name} {fmt_opts(opts)} fastest {fast[name]:.3g}s (all: "
-                        + " ".join(f"{w:.3g}" for w in walls[name]) + ")" for name, opts in pair)
-            + f"; ratio of fastest {fast[BASELINE] / fast[best]:.3g}, median of the rounds' ratios "
-              f"{per_round[len(per_round) // 2]:.3g}")
-        verdicts.append(("best >= 10x faster than scipy-bdf (at the target, paired timing)",
-                         fast[BASELINE] / fast[best]))
+        line, ratio = paired_line(pair, in_child(paired_task, task, timeout=args.method_timeout),
+                                  args.paired_rounds)
+        log("\n" + line)
+        verdicts.append(("best >= 10x faster than scipy-bdf (at the target, paired timing)", ratio))
     for text, s in verdicts:
         log(f"  {'PASS' if s >= 10 else 'FAIL'}: {text}: {s:.3g}x")
     return rows, (best, rows[best]["result"]["options"].get("rtol"))
@@ -667,6 +688,19 @@ def big(args, rtol):
         "whole process including Python, JAX and XLA)")
 
 
+def diffrax_vs_cvode(args):
+    """``diffrax-kvaerno5`` against ``cvode`` on ``paper-fig2`` with a smooth limiter, rtol 1e-8."""
+    options = {"rtol": 1e-8, "atol": 1e-10}
+    pair = [("cvode", options), ("diffrax-kvaerno5", options)]
+    log(f"\n## diffrax-kvaerno5 vs cvode: paper-fig2, limiter={args.limiter}, rtol=1e-8, atol=1e-10\n")
+    out = in_child(paired_task, dict(methods=pair, rounds=args.paired_rounds, builtin="paper-fig2",
+                                     limiter=args.limiter), timeout=args.method_timeout)
+    line, ratio = paired_line(pair, out, args.paired_rounds)
+    log(line)
+    log(f"  {'PASS' if ratio <= 5 else 'FAIL'}: diffrax-kvaerno5 within 5x of cvode's wall time "
+        f"(compile apart): {ratio:.3g}x")
+
+
 def git_head():
     import subprocess
 
@@ -727,6 +761,7 @@ def parse(argv=None):
     ap.add_argument("--scaling-nz", action="store_true")
     ap.add_argument("--scaling-ns", action="store_true")
     ap.add_argument("--big", action="store_true")
+    ap.add_argument("--diffrax", action="store_true", help="diffrax-kvaerno5 vs cvode on paper-fig2")
     ap.add_argument("--best", default=None,
                     help="implicit method of the scaling studies (default: the main study's best, "
                          "else cvode-gmres)")
@@ -752,8 +787,8 @@ def parse(argv=None):
         args.big_nz, args.big_ns = 40, 20
     args.nz_list = [int(x) for x in args.nz_list.split(",")]
     args.ns_list = [int(x) for x in args.ns_list.split(",")]
-    if not (args.main or args.scaling_nz or args.scaling_ns or args.big):
-        args.main = args.scaling_nz = args.scaling_ns = args.big = True
+    if not (args.main or args.scaling_nz or args.scaling_ns or args.big or args.diffrax):
+        args.main = args.scaling_nz = args.scaling_ns = args.big = args.diffrax = True
     return args
 
 
@@ -781,6 +816,8 @@ def main(argv=None):
         scaling_ns(args, best, rtol)
     if args.big:
         big(args, rtol)
+    if args.diffrax:
+        diffrax_vs_cvode(args)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     log(f"\ntotal bench time {time.perf_counter() - start:.0f}s; load average at end {load:.2f}")
 
