@@ -227,9 +227,8 @@ def test_cvode_gmres_conserves_on_a_short_run(outcome, fig2_scene):
 def test_cvode_gmres_steps_like_the_direct_solver(outcome, fig2_scene):
     """An effective preconditioner: GMRES's inexact Newton costs no extra steps on Fig. 2.
 
-    With the exact cell sums (issue found on the refined scene: keeping the sums of ``r``
-    instead made the preconditioned operator stiff on the sum mode and doubled the steps),
-    cvode-gmres takes about the steps of cvode-sparse and a few Krylov iterations per step.
+    cvode-gmres takes about the steps of cvode-sparse (exact Jacobian, direct solves) and
+    a few Krylov iterations per step.  Counts, not times.
     """
     gmres = _fig2(outcome, fig2_scene, "cvode-gmres").stats
     direct = _fig2(outcome, fig2_scene, "cvode-sparse").stats
