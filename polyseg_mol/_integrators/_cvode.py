@@ -11,25 +11,47 @@
 
 from __future__ import annotations
 
+import functools
 import time
 
 import numpy as np
-from scipy.linalg.lapack import dgbtrf, dgbtrs, dgttrf, dgttrs
 
+from .. import _banded as banded
 from .._jacobian import ColouredJacobian, half_bandwidth, stencil_radius, structure
 from .._jax import compiled, jax_modules, warm
 from ._base import Integrator, empty_stats
 from ._stepping import drive, steady_event
 
 
+def _with_exact_sums(x, w, xp):
+    """Columns ``:-1`` of ``x``, their ``w``-sums set to column ``-1`` (:meth:`SeparablePreconditioner.solve`)."""
+    z = x[:, :-1]
+    return z - ((z @ w - x[:, -1]) / xp.sum(w))[:, None]
+
+
+@functools.cache
+def _apply_kernel():
+    """``P^-1 r`` on the unpivoted factors, one compiled program per shape."""
+    jax, jnp = jax_modules()
+
+    def apply(factors, r, w):
+        rz = r.reshape(factors[0].shape[0], -1)
+        x = banded.solve(factors, jnp.concatenate([rz, (rz @ w)[:, None]], axis=1))
+        return _with_exact_sums(x, w, jnp).reshape(-1)
+
+    return jax.jit(apply)
+
+
 class SeparablePreconditioner:
-    """``P = I - gamma J_sep`` factored as one banded system in size-major order.
+    """``P = I - gamma J_sep``: one pentadiagonal system in ``z`` per size class.
 
     ``J_sep`` (sizes decoupled) is exact from ``2r + 1`` coloured JVPs
-    (:meth:`setup`); :meth:`factor` forms and LU-factors ``P`` for a
-    ``gamma`` (LAPACK ``gbtrf``), and :meth:`solve` applies ``P^-1``.
-    CVODE refactors through the set-up callback whenever ``gamma`` has changed
-    by more than its threshold, as for a stored Newton matrix.
+    (:meth:`setup`).  :meth:`factor` LU-factors ``P`` for a ``gamma``, together
+    with the cell-sum operator of :meth:`solve` as one more lane, by the
+    unpivoted lane-parallel elimination of :mod:`polyseg_mol._banded` (LAPACK's
+    pivoted ``gbtrf`` where that shows growth); :meth:`solve` applies
+    ``P^-1``.  CVODE refactors through the set-up callback whenever ``gamma``
+    has changed by more than its threshold, as for a stored Newton matrix.
     """
 
     def __init__(self, model):
@@ -43,48 +65,43 @@ class SeparablePreconditioner:
         seeds[np.arange(n), cell % period] = 1.0
         self._seeds = jnp.asarray(seeds)
         self._jvp = compiled(model, "jvp_batch_separable")
-        # size-major position of z-major index k = i*ns + j is j*nz + i
-        self._to_sm = (np.tile(np.arange(self.ns), self.nz) * self.nz + cell)
         self._w = model.sizes.w
-        self._diffusion = model.D / model.grid.dz**2 if model.has_diffusion else 0.0
-        rows, cols, picks, band_rows = [], [], [], []
+        self._w_device = jnp.asarray(self._w)
+        # J_sep[(i, j), (i + d, j)] goes to bands[d + 2, i, j]; lane ns is the cell-sum operator D L
+        self._bands = np.zeros((2 * banded.HALF_WIDTH + 1, self.nz, self.ns + 1))
+        self._scatter = []
         for d in range(-self.r, self.r + 1):
             src = cell + d
-            ok = (src >= 0) & (src < self.nz)
-            k = np.nonzero(ok)[0]
-            rows.append(k)
-            picks.append(src[k] % period)
-            cols.append(self._to_sm[k] + d)  # size-major column of (src, j)
-            band_rows.append(np.full(k.size, self.r - d))
-        self._rows = np.concatenate(rows)
-        self._picks = np.concatenate(picks)
-        self._cols = np.concatenate(cols)
-        self._band_rows = np.concatenate(band_rows)
-        self._ab = np.zeros((period, n))
+            k = np.nonzero((src >= 0) & (src < self.nz))[0]
+            self._scatter.append((d, k, src[k] % period))
+        if model.has_diffusion and self.nz > 1:
+            diffusion = model.D / model.grid.dz**2
+            lane = self._bands[:, :, self.ns]
+            lane[banded.HALF_WIDTH - 1, 1:] = diffusion
+            lane[banded.HALF_WIDTH + 1, :-1] = diffusion
+            lane[banded.HALF_WIDTH] = -(lane[banded.HALF_WIDTH - 1] + lane[banded.HALF_WIDTH + 1])
         self.n_setups = 0
+        self.n_pivoted = 0  # factorisations that fell back to LAPACK
 
     def setup(self, y):
         """Evaluate ``J_sep`` at ``y``."""
         compressed = np.asarray(self._jvp(y, self._seeds))
-        self._ab[:] = 0.0
-        self._ab[self._band_rows, self._cols] = compressed[self._rows, self._picks]
+        sep = np.zeros((self._bands.shape[0], self.nz * self.ns))
+        for d, k, colour in self._scatter:
+            sep[banded.HALF_WIDTH + d, k] = compressed[k, colour]
+        self._bands[:, :, : self.ns] = sep.reshape(-1, self.nz, self.ns)
         self.n_setups += 1
 
     def factor(self, gamma):
         """LU-factor ``P`` and the cell-sum operator ``I - gamma D L`` (see :meth:`solve`)."""
-        r = self.r
-        ab = np.zeros((3 * r + 1, self._ab.shape[1]))
-        ab[r:] = -gamma * self._ab
-        ab[2 * r] += 1.0
-        # a singular P (gbtrf info > 0) gives non-finite solves, and CVODE's linear solve fails
-        self._lu, self._piv, _ = dgbtrf(ab, r, r, overwrite_ab=True)
-        k = gamma * self._diffusion
-        diag = np.full(self.nz, 1.0 + 2.0 * k)
-        diag[[0, -1]] = 1.0 + k
-        if self.nz == 1:
-            diag[:] = 1.0
-        off = np.full(self.nz - 1, -k)
-        self._sum_lu = dgttrf(off, diag, off.copy())
+        p = -gamma * self._bands
+        p[banded.HALF_WIDTH] += 1.0
+        factors = banded.factor(p)
+        if banded.stable(factors, p):
+            self._factors, self._pivoted = factors, None
+        else:
+            self._factors, self._pivoted = None, banded.lapack_factor(p)
+            self.n_pivoted += 1
 
     def solve(self, rvec):
         """Apply ``P^-1``, then give each cell's sum ``S = sum_j w_j z_ij`` its exact value.
@@ -101,13 +118,11 @@ class SeparablePreconditioner:
         operator is the identity on the sum mode, and GMRES's corrections keep
         the partition of unity and every class's mass to round-off.
         """
+        if self._pivoted is None:
+            return np.asarray(_apply_kernel()(self._factors, rvec, self._w_device))
         rz = rvec.reshape(self.nz, self.ns)
-        z, _ = dgbtrs(self._lu, self.r, self.r, rz.T.reshape(-1), self._piv)
-        z = z.reshape(self.ns, self.nz).T
-        dl, d, du, du2, ipiv, _ = self._sum_lu
-        sums, _ = dgttrs(dl, d, du, du2, ipiv, rz @ self._w)
-        z = z - ((z @ self._w - sums) / self._w.sum())[:, None]
-        return z.reshape(-1)
+        x = banded.lapack_solve(self._pivoted, np.concatenate([rz, (rz @ self._w)[:, None]], axis=1))
+        return _with_exact_sums(x, self._w, np).reshape(-1)
 
 
 class CVODEAdapter(Integrator):
