@@ -7,6 +7,7 @@ segregation term for a single size class of uniform density.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -83,21 +84,33 @@ class Model:
     def limiter_fn(self):
         return get_limiter(self.limiter)
 
-    @property
+    @functools.cached_property
     def kappa_order(self) -> np.ndarray:
         """Permutation sorting the classes by ``kappa = s / rho*`` (``s`` without density)."""
         key = self.sizes.s if self.density is None else self.sizes.s / self.density
         return np.argsort(key, kind="stable")
 
-    @property
+    @functools.cached_property
     def kappa(self) -> np.ndarray:
         """``kappa = s / rho*`` of the classes, sorted."""
         key = self.sizes.s if self.density is None else self.sizes.s / self.density
         return key[self.kappa_order]
 
-    @property
+    @functools.cached_property
     def kappa_inverse(self) -> np.ndarray:
         return np.argsort(self.kappa_order, kind="stable")
+
+    @functools.cached_property
+    def kappa_sorted(self) -> bool:
+        """True when the classes are already in ``kappa`` order (no permutation needed)."""
+        return bool(np.all(self.kappa_order == np.arange(self.ns)))
+
+    @functools.cached_property
+    def kappa_weights(self) -> np.ndarray:
+        """``w s`` and ``w rho*`` (``w`` without density) in ``kappa`` order, shape (2, ns)."""
+        w = self.sizes.w
+        den = w * self.density if self.density is not None else w
+        return np.stack([w * self.sizes.s, den])[:, self.kappa_order]
 
     @property
     def sqrt_depth_faces(self) -> np.ndarray:

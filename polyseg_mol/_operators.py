@@ -25,8 +25,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 R_CLIP = 1e12  # |r| beyond which every limiter is on its plateau
 TINY_FACE_MASS = 1e-300
 
@@ -121,11 +119,8 @@ def _rising_consistently(model, minus, plus, xp):
     ``N(J) <= kappa_J M(J)`` is consistent.  Every class is then upwinded in
     the direction of its own final velocity, which keeps ``phi >= 0``.
     """
-    order, kappa = model.kappa_order, model.kappa
-    w = model.sizes.w
-    weights = xp.stack([(w * model.sizes.s)[order],
-                        (w * model.density)[order] if model.density is not None else w[order]])
-    sorted_already = bool(np.all(order == np.arange(model.ns)))
+    order, kappa, weights = model.kappa_order, model.kappa, model.kappa_weights
+    sorted_already = model.kappa_sorted
     mi, pl = (minus, plus) if sorted_already else (minus[:, order], plus[:, order])
     # N(J), M(J): classes k < J taken from above (plus), k >= J from below (minus), as
     # sum_k minus_k + sum_{k<J} (plus_k - minus_k): one cumulative sum for both moments

@@ -48,7 +48,8 @@ class ScipyAdapter(Integrator):
 
         kw = dict(rtol=self.options["rtol"], atol=self.options["atol"])
         if self.method == "scipy-lsoda":
-            kw.update(lband=half_bandwidth(model), uband=half_bandwidth(model))
+            band = half_bandwidth(model)
+            kw.update(lband=band, uband=band)
         else:
             kw.update(jac_sparsity=structure(model).pattern)
         y0 = np.asarray(phi0, dtype=float).reshape(-1)
