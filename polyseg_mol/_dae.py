@@ -22,46 +22,39 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from ._jacobian import stencil_radius
-from ._operators import (
-    TINY_FACE_MASS,
-    diffusive_flux,
-    divergence,
-    face_composition,
-    face_means,
-    face_velocity,
-)
+from ._operators import divergence
+from ._terms import TINY_FACE_MASS
 
 
 def dae_form(model) -> DAEForm:
-    """The :class:`DAEForm` of ``model``, built and compiled once per model key."""
-    from ._jax import model_key
-
-    key = model_key(model)
-    if key not in _FORMS:
-        _FORMS[key] = DAEForm(model)
-    return _FORMS[key]
-
-
-_FORMS: dict[tuple, DAEForm] = {}
+    """The :class:`DAEForm` of ``model``, built and compiled once per model."""
+    return model.programs.get("dae", lambda: DAEForm(model))
 
 
 class DAEForm:
-    """Residual, consistent initial values and sparse exact Jacobian of the DAE."""
+    """Residual, consistent initial values and sparse exact Jacobian of the DAE.
+
+    The face means are those of the model's size-coupling term (segregation);
+    every other term is size-separable and enters ``L`` as it is.
+    """
 
     def __init__(self, model):
         from ._jax import jax_modules
 
         self.jax, self.jnp = jax_modules()
-        if not model.has_segregation:
-            raise ValueError("the DAE form needs a segregation term (C > 0 and several sizes)")
+        coupling = [t for t in model.terms if t.couples_sizes]
+        if len(coupling) != 1:
+            raise ValueError("the DAE form needs exactly one size-coupling term (segregation: "
+                             f"C > 0 and several sizes or densities); this model has {len(coupling)}")
         self.model = model
+        self.coupling = coupling[0]
+        self.separable = tuple(t for t in model.terms if not t.couples_sizes)
         self.nz, self.ns = model.nz, model.ns
         self.nf = self.nz - 1
         self.n_phi = model.n_unknowns
-        self.n_means = 2 if model.density is not None else 1
+        self.n_means = self.coupling.n_means
         self.n = self.n_phi + self.n_means * self.nf
-        self.r = stencil_radius(model)
+        self.r = model.radius
         self.period = 2 * self.r + 1
         self._build_functions()
         self._build_pattern()
@@ -73,26 +66,26 @@ class DAEForm:
         tau = y[self.n_phi + self.nf:] if self.n_means == 2 else None
         return phi, sigma, tau
 
-    def tendency(self, phi, sigma, tau, xp):
+    def tendency(self, phi, sigma, tau, xp, phi_f=None):
         """``L(phi, sigma, tau)``: the RHS with the face means given."""
-        m = self.model
-        phi_f, _, _ = face_composition(m, phi, xp)
-        flux = phi_f * face_velocity(m, sigma, tau, xp)
-        if m.has_diffusion:
-            flux = flux + diffusive_flux(m, phi)
-        return divergence(m, flux, xp)
+        if phi_f is None:
+            phi_f, _, _ = self.coupling.composition(phi, xp)
+        flux = phi_f * self.coupling.velocity(sigma, tau, xp)
+        for term in self.separable:
+            flux = flux + term.flux(phi, xp)
+        return divergence(flux, self.model.grid.dz, xp)
 
     def mean_residual(self, phi, sigma, tau, xp):
-        m = self.model
-        phi_f, sbar_c, rhobar_c = face_composition(m, phi, xp)
-        w, s = m.sizes.w, m.sizes.s
+        seg = self.coupling
+        phi_f, sbar_c, rhobar_c = seg.composition(phi, xp)
+        w, s = self.model.sizes.w, self.model.sizes.s
         res = []
-        if m.flux == "consistent":
+        if seg.flux_kind == "consistent":
             mass = phi_f @ w
             ok = mass > TINY_FACE_MASS
             res.append(xp.where(ok, sigma * mass - phi_f @ (w * s), sigma - sbar_c))
             if tau is not None:
-                res.append(xp.where(ok, tau * mass - phi_f @ (w * m.density), tau - rhobar_c))
+                res.append(xp.where(ok, tau * mass - phi_f @ (w * seg.rho), tau - rhobar_c))
         else:
             res.append(sigma - sbar_c)
             if tau is not None:
@@ -106,32 +99,31 @@ class DAEForm:
 
     def initial_state(self, phi0):
         """``(y0, yp0)`` consistent with ``phi0``: exact face means and ``phi' = L``."""
-        m = self.model
-        phi_f, sbar_c, rhobar_c = face_composition(m, phi0, np)
-        sbar_f, rhobar_f = face_means(m, phi_f, sbar_c, rhobar_c, np)
+        phi_f, sbar_f, rhobar_f = self.coupling.face_state(phi0, np)
         parts = [phi0.reshape(-1), sbar_f] + ([rhobar_f] if self.n_means == 2 else [])
         y0 = np.concatenate(parts)
         tau = rhobar_f if self.n_means == 2 else None
         yp0 = np.zeros_like(y0)
-        yp0[: self.n_phi] = self.tendency(phi0, sbar_f, tau, np).reshape(-1)
+        yp0[: self.n_phi] = self.tendency(phi0, sbar_f, tau, np, phi_f).reshape(-1)
         return y0, yp0
 
     # -- compiled pieces -----------------------------------------------------
     def _build_functions(self):
         jax, jnp = self.jax, self.jnp
-        m = self.model
+        m, seg = self.model, self.coupling
 
         def separable(y):
             phi, sigma, tau = self.split(y, jnp)
-            phi_f, _, _ = face_composition(m, phi, jnp)
-            return jnp.concatenate([self.tendency(phi, sigma, tau, jnp).reshape(-1), phi_f.reshape(-1)])
+            phi_f, _, _ = seg.composition(phi, jnp)
+            return jnp.concatenate([self.tendency(phi, sigma, tau, jnp, phi_f).reshape(-1),
+                                    phi_f.reshape(-1)])
 
         def batched(y, V):
             return jax.vmap(lambda v: jax.jvp(separable, (y,), (v,))[1], in_axes=1, out_axes=1)(V)
 
         def face_data(y):
             phi, _, _ = self.split(y, jnp)
-            phi_f, _, _ = face_composition(m, phi, jnp)
+            phi_f, _, _ = seg.composition(phi, jnp)
             return phi_f @ m.sizes.w
 
         self.residual_jit = jax.jit(lambda y, yp: self.residual(y, yp, jnp))
@@ -147,7 +139,7 @@ class DAEForm:
 
     # -- sparsity ------------------------------------------------------------
     def _build_pattern(self):
-        nz, ns, nf, N, r, _P = self.nz, self.ns, self.nf, self.n_phi, self.r, self.period
+        nz, ns, nf, N, r = self.nz, self.ns, self.nf, self.n_phi, self.r
         cell = np.repeat(np.arange(nz), ns)
         size = np.tile(np.arange(ns), nz)
         rows, cols, blocks = [], [], []
@@ -155,7 +147,7 @@ class DAEForm:
         def add(rr, cc, tag):
             rows.append(rr)
             cols.append(cc)
-            blocks.append((tag, rr.size))
+            blocks.append(tag)
 
         for d in range(-r, r + 1):  # dL/dphi, own class
             k = np.nonzero((cell + d >= 0) & (cell + d < nz))[0]
@@ -195,24 +187,23 @@ class DAEForm:
 
     def jacobian_data(self, y, cj) -> np.ndarray:
         """``dF/dy + cj dF/dy'`` at ``y`` in the CSC order of :attr:`pattern`."""
-        m = self.model
+        m, seg = self.model, self.coupling
         nz, ns, nf, N, P = self.nz, self.ns, self.nf, self.n_phi, self.period
         comp = np.asarray(self._batched(self.jnp.asarray(y), self._seeds))
         dL, dA = comp[:N], comp[N:]  # dL/dseed (N, ncol); d phi_f/dseed (nf*ns, ncol)
         means = [y[N + q * nf: N + (q + 1) * nf] for q in range(self.n_means)]
         w, s = m.sizes.w, m.sizes.s
-        props = [s] + ([m.density] if self.n_means == 2 else [])
-        if m.flux == "consistent":
+        props = [s] + ([seg.rho] if self.n_means == 2 else [])
+        if seg.flux_kind == "consistent":
             mass = np.asarray(self._face_mass(self.jnp.asarray(y)))
             ok = mass > TINY_FACE_MASS
         else:
             mass, ok = np.ones(nf), np.zeros(nf, dtype=bool)
         cell = np.repeat(np.arange(nz), ns)
-        np.tile(np.arange(ns), nz)
         face = np.repeat(np.arange(nf), ns)
         fsize = np.tile(np.arange(ns), nf)
         vals = []
-        for tag, _count in self._blocks:
+        for tag in self._blocks:
             kind = tag[0]
             if kind == "A":
                 d = tag[1]

@@ -5,13 +5,14 @@ from __future__ import annotations
 import numpy as np
 
 
-def steady_criterion(model, dphi_dt) -> np.ndarray:
+def steady_criterion(model, dphi_dt, xp=np):
     """The paper's steady-state measure ``int int |dphi/dt| dz ds`` (section 4.3).
 
     ``dphi_dt`` has shape (..., nz, ns); the s-integral uses the class weights
-    (``ds`` for bins, 1 for discrete sizes).
+    (``ds`` for bins, 1 for discrete sizes).  Written against ``xp`` (numpy
+    or jax.numpy).
     """
-    return (np.abs(dphi_dt) @ model.sizes.w).sum(axis=-1) * model.grid.dz
+    return (xp.abs(dphi_dt) @ model.sizes.w).sum(axis=-1) * model.grid.dz
 
 
 def crossing_time(t, values, tol):

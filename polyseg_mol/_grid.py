@@ -2,9 +2,16 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
+
+
+def _frozen(values) -> np.ndarray:
+    a = np.asarray(values, dtype=float)
+    a.setflags(write=False)
+    return a
 
 
 @dataclass(frozen=True)
@@ -29,13 +36,13 @@ class Grid:
     def dz(self) -> float:
         return 1.0 / self.nz
 
-    @property
+    @functools.cached_property
     def centres(self) -> np.ndarray:
-        return (np.arange(self.nz) + 0.5) * self.dz
+        return _frozen((np.arange(self.nz) + 0.5) * self.dz)
 
-    @property
+    @functools.cached_property
     def faces(self) -> np.ndarray:
-        return np.linspace(0.0, 1.0, self.nz + 1)
+        return _frozen(np.linspace(0.0, 1.0, self.nz + 1))
 
 
 @dataclass(frozen=True)
@@ -47,23 +54,33 @@ class SizeClasses:
     Continuous bins on ``[s_min, s_max]`` have midpoints ``s_j`` and
     ``w_j = ds``; discrete sizes (bimixtures, multicomponent mixtures, paper
     eqs. 4.3 and 4.5) have ``w_j = 1`` so that ``phi_j`` is the volume
-    fraction ``Phi_j``.
+    fraction ``Phi_j``.  Value-equal and hashable; ``s`` and ``w`` are
+    read-only arrays.
     """
 
-    s: np.ndarray
-    w: np.ndarray
+    sizes: tuple[float, ...]
+    weights: tuple[float, ...]
     discrete: bool
 
     @classmethod
     def bins(cls, s_min: float, s_max: float, ns: int) -> SizeClasses:
         edges = np.linspace(s_min, s_max, ns + 1)
-        return cls(s=0.5 * (edges[1:] + edges[:-1]), w=np.diff(edges), discrete=False)
+        return cls(sizes=tuple(0.5 * (edges[1:] + edges[:-1])), weights=tuple(np.diff(edges)),
+                   discrete=False)
 
     @classmethod
     def values(cls, values) -> SizeClasses:
-        s = np.asarray(values, dtype=float)
-        return cls(s=s, w=np.ones_like(s), discrete=True)
+        s = tuple(float(v) for v in values)
+        return cls(sizes=s, weights=(1.0,) * len(s), discrete=True)
+
+    @functools.cached_property
+    def s(self) -> np.ndarray:
+        return _frozen(self.sizes)
+
+    @functools.cached_property
+    def w(self) -> np.ndarray:
+        return _frozen(self.weights)
 
     @property
     def ns(self) -> int:
-        return self.s.size
+        return len(self.sizes)

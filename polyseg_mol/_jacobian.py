@@ -1,10 +1,11 @@
 """Jacobian structure of the one RHS: sparsity from the stencil, colouring, exact values.
 
 With cells ordered z-major and sizes interleaved (``k = i*ns + j``), the flux
-at face ``i + 1/2`` reads cells ``i - r + 1 .. i + r`` (``r = 2`` for limited
-reconstructions, 1 for first-order upwind or diffusion alone), so row ``i``
-of the RHS reads cells ``i - r .. i + r``.  Segregation couples every size in
-those cells (through the face mean size); diffusion alone keeps sizes apart.
+at face ``i + 1/2`` reads cells ``i - r + 1 .. i + r``, ``r`` the largest
+radius of the model's terms (2 for limited reconstructions, 1 for
+first-order upwind or diffusion alone), so row ``i`` of the RHS reads cells
+``i - r .. i + r``.  A term that couples sizes (segregation, through the face
+mean size) couples every size in those cells; diffusion keeps sizes apart.
 """
 
 from __future__ import annotations
@@ -15,20 +16,9 @@ import numpy as np
 import scipy.sparse as sp
 
 
-def stencil_radius(model) -> int:
-    """Cells on each side of a cell that its RHS row reads."""
-    if model.has_segregation:
-        return 1 if model.limiter == "upwind" else 2
-    return 1 if model.has_diffusion else 0
-
-
-def sizes_coupled(model) -> bool:
-    return model.has_segregation
-
-
 def half_bandwidth(model) -> int:
     """Lower (= upper) half-bandwidth of the Jacobian in the z-major layout."""
-    return stencil_radius(model) * model.ns + (model.ns - 1 if sizes_coupled(model) else 0)
+    return model.radius * model.ns + (model.ns - 1 if model.couples_sizes else 0)
 
 
 @dataclass(frozen=True)
@@ -49,8 +39,8 @@ class Structure:
 def structure(model) -> Structure:
     """Derive the Jacobian structure of ``model`` from its stencil (no probing)."""
     nz, ns = model.nz, model.ns
-    r = stencil_radius(model)
-    coupled = sizes_coupled(model)
+    r = model.radius
+    coupled = model.couples_sizes
     n = nz * ns
     cell = np.repeat(np.arange(nz), ns)
     size = np.tile(np.arange(ns), nz)

@@ -1,58 +1,49 @@
 """The one right-hand side evaluated with jax.numpy: jitted, float64.
 
-Compiled functions are cached per model key, so runs and tests on the same
-problem share one compilation.
+Compiled functions are held by the model's own :class:`~polyseg_mol._model.ProgramCache`,
+so runs and tests on equal models share one compilation.
 """
 
 from __future__ import annotations
 
 import functools
-import time
 
-import numpy as np
+from ._operators import PREFIX_SUMS
+
+SCAN_BELOW = 128  # classes below which XLA gets a prefix scan instead of its cumsum
 
 
+@functools.cache
 def jax_modules():
-    """Import jax with float64 enabled; return ``(jax, jax.numpy)``."""
+    """Import jax with float64 enabled; return ``(jax, jax.numpy)``.
+
+    Registers jax.numpy's prefix sum for :func:`polyseg_mol._operators.prefix_sum`:
+    XLA on CPU lowers ``cumsum`` to a windowed reduction, which is slower than
+    a parallel prefix scan on short axes (measured on (2, 199, n) arrays: 90 vs
+    160 us at n = 40 and 375 vs 420 us at 120, but 490 vs 300 us at 160).
+    """
     import jax
 
     jax.config.update("jax_enable_x64", True)
     import jax.numpy as jnp
+    from jax.lax import associative_scan
 
+    def prefix_sum(a):
+        if a.shape[-1] < SCAN_BELOW:
+            return associative_scan(jnp.add, a, axis=a.ndim - 1)
+        return jnp.cumsum(a, axis=-1)
+
+    PREFIX_SUMS[jnp] = prefix_sum
     return jax, jnp
 
 
-def model_key(model) -> tuple:
-    """A hashable key that identifies a model's discrete problem."""
-    dens = None if model.density is None else tuple(model.density.tolist())
-    return (model.nz, tuple(model.sizes.s.tolist()), tuple(model.sizes.w.tolist()), model.C,
-            model.D, dens, model.limiter, model.flux, model.shear_prefactor)
-
-
-_MODELS: dict[tuple, object] = {}
-
-
-def _model_for(key):
-    return _MODELS[key]
-
-
-@functools.lru_cache(maxsize=64)
-def _compiled(key, kind):
+def _build(model, kind):
     jax, jnp = jax_modules()
-    from ._operators import tendency
-
-    model = _model_for(key)
+    f = model.flat_rhs(jnp)
     shape = (model.nz, model.ns)
 
-    def f(y):
-        return tendency(model, jnp.reshape(y, shape), jnp).reshape(-1)
-
-    def f_separable(y):
-        phi = jnp.reshape(y, shape)
-        return tendency(model, phi, jnp, freeze=jax.lax.stop_gradient).reshape(-1)
-
     def batched_jvp(fn):
-        return jax.jit(lambda y, V: jax.vmap(lambda v: jax.jvp(fn, (y,), (v,))[1],
+        return jax.jit(lambda y, V: jax.vmap(lambda v: jax.jvp(lambda u: fn(u, y), (y,), (v,))[1],
                                              in_axes=1, out_axes=1)(V))
 
     if kind == "rhs":
@@ -60,28 +51,20 @@ def _compiled(key, kind):
     if kind == "jvp":
         return jax.jit(lambda y, v: jax.jvp(f, (y,), (v,))[1])
     if kind == "jvp_batch":
-        return batched_jvp(f)
-    if kind == "jvp_batch_separable":
-        return batched_jvp(f_separable)
-    raise ValueError(kind)
+        return batched_jvp(lambda u, y: f(u))
+    if kind == "jvp_batch_decoupled":
+        return batched_jvp(lambda u, y: model.decoupled_tendency(
+            jnp.reshape(u, shape), jnp.reshape(y, shape), jnp).reshape(-1))
+    raise ValueError(f"kind: unknown compiled function {kind!r}")
 
 
 def compiled(model, kind: str = "rhs"):
-    """A jitted function of ``model``'s flat RHS.
+    """A jitted function of ``model``'s flat RHS, built once per model.
 
-    ``kind`` is ``"rhs"`` (``f(y)``), ``"jvp"`` (``f'(y) v``) or
+    ``kind`` is ``"rhs"`` (``f(y)``), ``"jvp"`` (``f'(y) v``),
     ``"jvp_batch"`` (``f'(y) V`` for the columns of ``V``) or
-    ``"jvp_batch_separable"`` (the same with the face mean size frozen: the
-    size-separable part of the Jacobian).
+    ``"jvp_batch_decoupled"`` (the same with the coupling between sizes
+    frozen: the size-separable part of the Jacobian, see
+    :meth:`~polyseg_mol._terms.Term.decoupled_flux`).
     """
-    key = model_key(model)
-    _MODELS.setdefault(key, model)
-    return _compiled(key, kind)
-
-
-def warm(fn, *args) -> float:
-    """Call ``fn`` once to compile it; return the seconds it took."""
-    start = time.perf_counter()
-    out = fn(*args)
-    np.asarray(out)
-    return time.perf_counter() - start
+    return model.programs.get(("jax", kind), lambda: _build(model, kind))

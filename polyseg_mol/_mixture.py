@@ -17,7 +17,7 @@ def size_classes(scene) -> SizeClasses:
     return SizeClasses.bins(scene.s_min, scene.s_max, scene.ns)
 
 
-def _from_fractions(field, fractions, classes):
+def _from_fractions(fractions, classes):
     fr = np.asarray(fractions, dtype=float)
     return fr / classes.w
 
@@ -49,13 +49,13 @@ def initial_phi(scene) -> np.ndarray:
         row = np.full(ns, 1.0 / classes.w.sum())
         phi = np.tile(row, (grid.nz, 1))
     elif kind == "fractions":
-        phi = np.tile(_from_fractions(field, scene.fractions, classes), (grid.nz, 1))
+        phi = np.tile(_from_fractions(scene.fractions, classes), (grid.nz, 1))
     elif kind == "layered":
         phi = np.empty((grid.nz, ns))
         bottom = 0.0
         for layer in scene.layers:
             if layer.fractions is not None:
-                row = _from_fractions(field, layer.fractions, classes)
+                row = _from_fractions(layer.fractions, classes)
             else:
                 lo, hi = layer.s_range
                 row = _uniform_over(classes, (classes.s >= lo) & (classes.s <= hi), field)

@@ -1,65 +1,112 @@
 """The discrete model a scene requires: grid, size classes and physics terms.
 
-"Model only what a scene requires": a buoyancy term exists only when the
-intrinsic densities differ, a diffusion operator only when D > 0, and no
-segregation term for a single size class of uniform density.
+"Model only what a scene requires": a segregation term exists only when the
+classes differ in size or density, a diffusion term only when D > 0, and a
+buoyancy part of the segregation velocity only when the densities differ.
 """
 
 from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+import threading
+from collections import OrderedDict
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from ._grid import Grid, SizeClasses
-from ._limiters import get_limiter
 from ._mixture import initial_phi, size_classes
+from ._operators import divergence
+from ._terms import Diffusion, Segregation, Term
 
 
-@dataclass(frozen=True, eq=False)
+class ProgramCache:
+    """Compiled programs and side tables of one model, by purpose: bounded and thread-safe.
+
+    ``get(key, build)`` returns the entry for ``key``, calling ``build()`` the
+    first time; the least recently used entry goes when more than ``maxsize``
+    are held.
+    """
+
+    def __init__(self, maxsize: int = 24):
+        self.maxsize = maxsize
+        self._entries: OrderedDict = OrderedDict()
+        self._used: set = set()
+        self._lock = threading.RLock()
+        self.builds = 0
+
+    def get(self, key, build):
+        with self._lock:
+            if key in self._entries:
+                self._entries.move_to_end(key)
+                return self._entries[key]
+            value = build()
+            self.builds += 1
+            self._entries[key] = value
+            while len(self._entries) > self.maxsize:
+                self._entries.popitem(last=False)
+            return value
+
+    def __contains__(self, key) -> bool:
+        with self._lock:
+            return key in self._entries
+
+    def first_use(self, key) -> bool:
+        """True the first time ``key`` is asked about (e.g. a jitted function's first call)."""
+        with self._lock:
+            if key in self._used:
+                return False
+            self._used.add(key)
+            return True
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+
+@dataclass(frozen=True)
 class Model:
-    """Static data of one semi-discretised problem.
+    """Static data of one semi-discretised problem: value-equal and hashable.
 
     Attributes
     ----------
     grid : Grid
     sizes : SizeClasses
-    C, D : float
-        Segregation rate (0 when no segregation term is built) and diffusion.
-    density : ndarray or None
-        Intrinsic density per class; None when all are equal (no buoyancy).
-    limiter : str
-    flux : {"consistent", "paper"}
+    terms : tuple of Term
+        The physics terms; the tendency is the divergence of their summed fluxes.
     shear_prefactor : float
         ``(tan(theta) - mu_c) sqrt(3/2 cos(theta)) / k``, or 1.
+    programs : ProgramCache
+        Compiled programs of this model (not part of its value).
     """
 
     grid: Grid
     sizes: SizeClasses
-    C: float
-    D: float
-    density: np.ndarray | None
-    limiter: str
-    flux: str
-    shear_prefactor: float
+    terms: tuple[Term, ...]
+    shear_prefactor: float = 1.0
+    programs: ProgramCache = field(default_factory=ProgramCache, compare=False, repr=False)
 
     @classmethod
     def from_scene(cls, scene) -> Model:
+        """The model of ``scene``; equal scenes give the same (shared) model instance."""
         sizes = size_classes(scene)
+        grid = Grid(scene.nz)
         density = None
         if scene.density is not None and len(set(scene.density)) > 1:
-            density = np.asarray(scene.density, dtype=float)
-        C = scene.C if (sizes.ns > 1 or density is not None) else 0.0
+            density = tuple(float(d) for d in scene.density)
+        terms = []
+        if scene.C > 0 and (sizes.ns > 1 or density is not None):
+            terms.append(Segregation(grid=grid, sizes=sizes, C=float(scene.C), density=density,
+                                     limiter=scene.limiter, flux_kind=scene.flux))
+        if scene.D > 0:
+            terms.append(Diffusion(grid=grid, D=float(scene.D)))
         prefactor = 1.0
         if scene.theta is not None:
             th = math.radians(scene.theta)
             prefactor = (math.tan(th) - scene.mu_c) * math.sqrt(1.5 * math.cos(th)) / scene.k
-        return cls(grid=Grid(scene.nz), sizes=sizes, C=C, D=scene.D, density=density,
-                   limiter=scene.limiter, flux=scene.flux, shear_prefactor=prefactor)
+        return _shared(cls(grid=grid, sizes=sizes, terms=tuple(terms), shear_prefactor=prefactor))
 
-    # -- sizes ----------------------------------------------------------------
+    # -- sizes and terms -------------------------------------------------------
     @property
     def nz(self) -> int:
         return self.grid.nz
@@ -72,50 +119,70 @@ class Model:
     def n_unknowns(self) -> int:
         return self.nz * self.ns
 
+    def term(self, kind: type[Term]) -> Term | None:
+        """The model's term of class ``kind``, or None."""
+        return next((t for t in self.terms if isinstance(t, kind)), None)
+
+    @property
+    def segregation(self) -> Segregation | None:
+        return self.term(Segregation)
+
     @property
     def has_segregation(self) -> bool:
-        return self.C > 0
+        return self.segregation is not None
 
     @property
     def has_diffusion(self) -> bool:
-        return self.D > 0
+        return self.term(Diffusion) is not None
 
     @property
-    def limiter_fn(self):
-        return get_limiter(self.limiter)
-
-    @functools.cached_property
-    def kappa_order(self) -> np.ndarray:
-        """Permutation sorting the classes by ``kappa = s / rho*`` (``s`` without density)."""
-        key = self.sizes.s if self.density is None else self.sizes.s / self.density
-        return np.argsort(key, kind="stable")
-
-    @functools.cached_property
-    def kappa(self) -> np.ndarray:
-        """``kappa = s / rho*`` of the classes, sorted."""
-        key = self.sizes.s if self.density is None else self.sizes.s / self.density
-        return key[self.kappa_order]
-
-    @functools.cached_property
-    def kappa_inverse(self) -> np.ndarray:
-        return np.argsort(self.kappa_order, kind="stable")
-
-    @functools.cached_property
-    def kappa_sorted(self) -> bool:
-        """True when the classes are already in ``kappa`` order (no permutation needed)."""
-        return bool(np.all(self.kappa_order == np.arange(self.ns)))
-
-    @functools.cached_property
-    def kappa_weights(self) -> np.ndarray:
-        """``w s`` and ``w rho*`` (``w`` without density) in ``kappa`` order, shape (2, ns)."""
-        w = self.sizes.w
-        den = w * self.density if self.density is not None else w
-        return np.stack([w * self.sizes.s, den])[:, self.kappa_order]
+    def density(self) -> np.ndarray | None:
+        """Intrinsic density per class when the densities differ, else None."""
+        seg = self.segregation
+        return None if seg is None else seg.rho
 
     @property
-    def sqrt_depth_faces(self) -> np.ndarray:
-        """``sqrt(1 - z)`` at the nz - 1 interior faces."""
-        return np.sqrt(1.0 - self.grid.faces[1:-1])
+    def radius(self) -> int:
+        """Cells on each side of a cell that its tendency reads."""
+        return max((t.radius for t in self.terms), default=0)
+
+    @property
+    def couples_sizes(self) -> bool:
+        return any(t.couples_sizes for t in self.terms)
+
+    # -- the right-hand side -----------------------------------------------------
+    def tendency_and_rate(self, phi, xp, terms=None):
+        """``dphi/dt`` (nz, ns) of ``terms`` (default all) and the explicit step rate.
+
+        The rate is the sum of the terms' rates, e.g. ``max|v|/dz + 2D/dz^2``:
+        an explicit step of size ``cfl / rate`` is stable.
+        """
+        terms = self.terms if terms is None else terms
+        if not terms:
+            return xp.zeros_like(phi), 0.0
+        flux, rate = 0.0, 0.0
+        for k, term in enumerate(terms):
+            f, r = term.flux_and_rate(phi, xp)
+            flux = f if k == 0 else flux + f
+            rate = rate + r
+        return divergence(flux, self.grid.dz, xp), rate
+
+    def tendency(self, phi, xp=np, terms=None):
+        """``dphi/dt`` of shape (nz, ns): the one right-hand side of eq. 3.2."""
+        return self.tendency_and_rate(phi, xp, terms)[0]
+
+    def decoupled_tendency(self, phi, at, xp):
+        """The tendency with the coupling between sizes frozen at the state ``at``."""
+        if not self.terms:
+            return xp.zeros_like(phi)
+        flux = sum((t.decoupled_flux(phi, at, xp) for t in self.terms[1:]),
+                   self.terms[0].decoupled_flux(phi, at, xp))
+        return divergence(flux, self.grid.dz, xp)
+
+    def flat_rhs(self, xp=np):
+        """``f(y)`` on the flat state ``y`` (z-major, ``k = i*ns + j``)."""
+        shape = (self.nz, self.ns)
+        return lambda y: self.tendency(xp.reshape(y, shape), xp).reshape(-1)
 
     # -- cell diagnostics (numpy) -------------------------------------------
     def mean_size(self, phi: np.ndarray) -> np.ndarray:
@@ -146,6 +213,12 @@ class Model:
     def mass(self, phi: np.ndarray) -> np.ndarray:
         """Volume of each size class, ``w_j dz sum_i phi_ij``, shape (..., ns)."""
         return phi.sum(axis=-2) * self.sizes.w * self.grid.dz
+
+
+@functools.lru_cache(maxsize=32)
+def _shared(model: Model) -> Model:
+    """The first-built instance equal to ``model``, so equal scenes share compiled programs."""
+    return model
 
 
 def model_and_initial_state(scene):

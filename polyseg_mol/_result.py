@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 
 from ._diagnostics import steady_criterion
-from ._operators import tendency
 
 
 @dataclass(frozen=True, eq=False)
@@ -93,7 +92,7 @@ class Result:
     @property
     def steady_criterion(self) -> np.ndarray:
         """``int int |dphi/dt| dz ds`` at each output time, from the RHS, shape (nt,)."""
-        rates = np.stack([tendency(self.model, p, np) for p in self.phi])
+        rates = np.stack([self.model.tendency(p, np) for p in self.phi])
         return steady_criterion(self.model, rates)
 
     def to_xarray(self):

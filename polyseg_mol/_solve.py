@@ -10,14 +10,34 @@ from ._errors import SceneError
 from ._integrators import get_integrator
 from ._model import model_and_initial_state
 from ._result import Result
+from ._scene import Scene
 
 
-def _check_tolerance(name, value):
-    if value is None:
-        return None
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0 < value < 1):
-        raise ValueError(f"{name}: must be a number in (0, 1), got {value!r}")
+def _check_scene(scene) -> Scene:
+    if not isinstance(scene, Scene):
+        raise SceneError(f"scene: expected a polyseg_mol.Scene, got {type(scene).__name__}; build one "
+                         "with Scene(...), Scene.from_dict(...), Scene.from_toml(path) or Scene.builtin(name)")
+    return scene
+
+
+def _check_positive(name, value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{name}: must be a positive finite number, got {value!r}")
     return float(value)
+
+
+def _output_times(scene, t_eval) -> np.ndarray:
+    if t_eval is None:
+        return scene.output_times
+    try:
+        t = np.asarray(t_eval, dtype=float)
+    except (TypeError, ValueError):
+        raise SceneError(f"t_eval: must be a sequence of times, got {t_eval!r}") from None
+    if t.ndim != 1 or t.size == 0 or not np.all(np.isfinite(t)):
+        raise SceneError(f"t_eval: must be a non-empty 1-D sequence of finite times, got shape {t.shape}")
+    if np.any(np.diff(t) <= 0) or t[0] < 0 or t[-1] > scene.t_end:
+        raise SceneError(f"t_eval: times must increase within [0, t_end = {scene.t_end}]")
+    return t
 
 
 def solve(scene, method: str = "tvd", t_eval=None, rtol=None, atol=None, *,
@@ -32,42 +52,49 @@ def solve(scene, method: str = "tvd", t_eval=None, rtol=None, atol=None, *,
         Integrator name (see ``polyseg methods``); ``"tvd"`` is the paper's
         explicit scheme.
     t_eval : array_like, optional
-        Output times in [0, scene.t_end], increasing; default the scene's.
+        Output times in [0, scene.t_end], increasing, 1-D; default the
+        scene's.  The run ends at the last of them (at ``scene.t_end`` when
+        ``steady_tol`` is given, since the steady state may come later).
     rtol, atol : float, optional
-        Tolerances of adaptive (implicit) methods; explicit TVD methods take
-        their accuracy from ``cfl`` and reject tolerances.
+        Tolerances of adaptive methods; explicit TVD methods take their
+        accuracy from ``cfl`` and reject tolerances.
     steady_tol : float, optional
         Stop as soon as ``int int |dphi/dt| dz ds <= steady_tol`` (paper
         section 4.3); the crossing time is ``Result.t_steady``.
     progress : callable, optional
-        Called as ``progress(t)`` during the run.
+        Called as ``progress(t)`` during the run (this run's only).
     **options
-        Method options (e.g. ``cfl`` for TVD).
+        Method options (e.g. ``cfl`` for TVD); ``polyseg methods`` and
+        docs/integrators.md list them.
 
     Returns
     -------
     Result
+
+    Raises
+    ------
+    SceneError, ValueError
+        Bad input, before any work.
+    SolverError
+        The integrator could not reach the end time.
     """
+    scene = _check_scene(scene)
+    cls = get_integrator(method)
+    t_eval = _output_times(scene, t_eval)
+    for name, value in (("rtol", rtol), ("atol", atol)):
+        if value is not None:
+            if not cls.adaptive:
+                raise ValueError(f"{name}: method {method!r} is explicit and has no tolerances; "
+                                 "control its accuracy with cfl")
+            options[name] = value
+    if steady_tol is not None:
+        steady_tol = _check_positive("steady_tol", steady_tol)
+    if progress is not None and not callable(progress):
+        raise ValueError(f"progress: must be callable as progress(t), got {progress!r}")
     model, phi0 = model_and_initial_state(scene)
-    t_eval = scene.output_times if t_eval is None else np.asarray(t_eval, dtype=float).reshape(-1)
-    if t_eval.size == 0 or not np.all(np.isfinite(t_eval)):
-        raise SceneError("t_eval: must hold at least one finite time")
-    if np.any(np.diff(t_eval) <= 0) or t_eval[0] < 0 or t_eval[-1] > scene.t_end:
-        raise SceneError(f"t_eval: times must increase within [0, t_end = {scene.t_end}]")
-    rtol = _check_tolerance("rtol", rtol)
-    atol = _check_tolerance("atol", atol)
-    if steady_tol is not None and (not isinstance(steady_tol, (int, float)) or not steady_tol > 0
-                                   or not math.isfinite(steady_tol)):
-        raise ValueError(f"steady_tol: must be a positive number, got {steady_tol!r}")
-    adapter_cls = get_integrator(method)
-    if rtol is not None or atol is not None:
-        if "rtol" not in adapter_cls.defaults:
-            raise ValueError(f"rtol/atol: method {method!r} is explicit and has no tolerances; "
-                             "control its accuracy with cfl")
-        options = {**options, "rtol": rtol or adapter_cls.defaults["rtol"],
-                   "atol": atol or adapter_cls.defaults["atol"]}
-    adapter = adapter_cls(model, method, **options)
-    raw = adapter.integrate(phi0, t_eval, scene.t_end, steady_tol=steady_tol, progress=progress)
+    integrator = cls(model, **options)
+    t_end = scene.t_end if steady_tol is not None else float(t_eval[-1])
+    raw = integrator.integrate(phi0, t_eval, t_end, steady_tol=steady_tol, progress=progress)
     phi = raw.y.reshape(len(raw.t), model.nz, model.ns)
     stats = {k: (None if v is None else float(v) if k.endswith("time") else int(v))
              for k, v in raw.stats.items()}
@@ -87,7 +114,7 @@ def segregation_time(scene_or_result, tol: float = 0.01, *, method: str = "tvd",
         crossing located between steps); a result is searched at its output
         times (linear between them).
     tol : float
-        Threshold, default 0.01 as in the paper.
+        Threshold, positive; default 0.01 as in the paper.
     method, **options
         Passed to :func:`solve` for a scene.
 
@@ -96,10 +123,11 @@ def segregation_time(scene_or_result, tol: float = 0.01, *, method: str = "tvd",
     float
         The time, or nan if the criterion is not met by ``t_end``.
     """
+    tol = _check_positive("tol", tol)
     if isinstance(scene_or_result, Result):
         from ._diagnostics import crossing_time
 
         r = scene_or_result
         return crossing_time(r.t, r.steady_criterion, tol)
-    result = solve(scene_or_result, method=method, t_eval=[0.0], steady_tol=tol, **options)
+    result = solve(_check_scene(scene_or_result), method=method, t_eval=[0.0], steady_tol=tol, **options)
     return math.nan if result.t_steady is None else float(result.t_steady)

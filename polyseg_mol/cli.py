@@ -206,11 +206,9 @@ def _cmd_scenes(args) -> int:
 
 def _cmd_methods(args) -> int:
     methods = _integrators.METHODS
-    descriptions = getattr(_integrators, "METHOD_DESCRIPTIONS", {})
     width = max(map(len, methods), default=0)
     for name, cls in methods.items():
-        text = descriptions.get(name) or (cls.__doc__ or "").strip().split("\n")[0]
-        print(f"{name:<{width}}  {text}")
+        print(f"{name:<{width}}  {cls.description}")
     return EXIT_OK
 
 

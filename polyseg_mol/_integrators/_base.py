@@ -1,65 +1,139 @@
-"""The contract every integrator adapter implements.
+"""The integrator contract, the registry of methods, and the one integration loop's inputs.
 
-An adapter
+An integrator class
 
-1. is constructed as ``Adapter(model, **options)`` and rejects unknown or
-   invalid options with a ``ValueError`` naming the option;
-2. implements ``integrate(phi0, t_eval, t_end, steady_tol, progress)``,
-   integrating ``dphi/dt = tendency(phi)`` from ``t = 0`` to ``t_end`` and
-   returning a :class:`RawSolution` with the state at every ``t_eval`` (all
-   in ``[0, t_end]``), time first;
-3. stops early when ``steady_tol`` is given and the paper's criterion
-   ``int int |dphi/dt| dz ds`` falls to it, reporting the crossing time as
-   ``t_steady`` and appending the state there;
-4. counts its work in the unified statistics of :data:`STAT_KEYS`;
-5. raises :class:`~polyseg_mol.SolverError` when it cannot reach ``t_end``
-   (never returns a truncated solution);
-6. calls ``progress(t)`` now and then when ``progress`` is not None.
+1. names its method (``name``), says what it is (``description``) and
+   whether it controls its error (``adaptive``: then it takes ``rtol`` and
+   ``atol``); defining ``name`` on a subclass registers it in
+   :data:`~polyseg_mol.METHODS`;
+2. declares its ``options`` (:mod:`._options`); the constructor validates
+   them and, through :meth:`Integrator.unsupported`, whether the method can
+   serve the model at all, before any work;
+3. implements the stepping contract that :func:`._loop.integrate` drives:
+   :meth:`~Integrator.start` (set up; compilations inside
+   ``run.compiling()``), :meth:`~Integrator.advance` (one or more steps
+   towards ``t_end``, returning the number of steps taken, raising
+   :class:`._loop.StepFailure` on failure) and :meth:`~Integrator.state_at`
+   (the state at a time inside what the last ``advance`` covered);
+   optionally :meth:`~Integrator.criterion` and
+   :meth:`~Integrator.crossing` for the steady-state stop.
+
+The loop owns the outputs, the steady-state stop, ``max_steps``, the NaN
+and Inf check, progress, the statistics and :class:`~polyseg_mol.SolverError`.
 """
 
 from __future__ import annotations
 
 import abc
-from dataclasses import dataclass, field
+import types
+from typing import ClassVar
 
 import numpy as np
 
-STAT_KEYS = ("steps", "rejected_steps", "rhs_evals", "jac_evals", "linear_solves",
-             "wall_time", "compile_time")
+from .._diagnostics import steady_criterion
+from ._options import Option
+
+_REGISTRY: dict[str, type[Integrator]] = {}
+
+#: Read-only view of the registered methods, name -> integrator class.
+METHODS = types.MappingProxyType(_REGISTRY)
 
 
-def empty_stats() -> dict:
-    return {k: (0.0 if k.endswith("time") else 0) for k in STAT_KEYS}
-
-
-@dataclass
-class RawSolution:
-    """What an adapter returns: times, flat states (nt, N), stats, steady time."""
-
-    t: np.ndarray
-    y: np.ndarray
-    stats: dict = field(default_factory=empty_stats)
-    t_steady: float | None = None
+def get_integrator(method) -> type[Integrator]:
+    """The integrator class serving ``method``; a ``ValueError`` lists the valid names."""
+    try:
+        return METHODS[method]
+    except (KeyError, TypeError):
+        raise ValueError(f"method: unknown method {method!r}; choose one of {', '.join(METHODS)}") from None
 
 
 class Integrator(abc.ABC):
-    """Base class of the integrator adapters."""
+    """Base class of the integrators: one instance integrates one run."""
 
-    #: method names this adapter serves
-    names: tuple[str, ...] = ()
-    #: option names accepted by the constructor, with defaults
-    defaults: dict = {}
+    #: method name (subclasses that define it are registered)
+    name: ClassVar[str]
+    #: one line for ``polyseg methods``
+    description: ClassVar[str]
+    #: True when the method controls its error (it takes rtol and atol)
+    adaptive: ClassVar[bool] = False
+    #: declared options
+    options: ClassVar[tuple[Option, ...]] = ()
 
-    def __init__(self, model, method: str, **options):
-        unknown = set(options) - set(self.defaults)
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if "name" in cls.__dict__:
+            if cls.name in _REGISTRY:
+                raise ValueError(f"method {cls.name!r} is registered twice")
+            _REGISTRY[cls.name] = cls
+
+    def __init__(self, model, **options):
+        declared = {o.name: o for o in self.options}
+        unknown = sorted(set(options) - set(declared))
         if unknown:
-            allowed = ", ".join(self.defaults) or "none"
-            raise ValueError(f"option {sorted(unknown)[0]!r} is not understood by method "
-                             f"{method!r}; allowed options: {allowed}")
+            raise ValueError(f"option {unknown[0]!r} is not understood by method {self.name!r}; "
+                             f"allowed options: {', '.join(declared) or 'none'}")
+        self.settings = {name: o.default for name, o in declared.items()}
+        self.settings.update({k: declared[k].validate(v, self.name) for k, v in options.items()})
+        reason = self.unsupported(model, self.settings)
+        if reason:
+            raise ValueError(f"method {self.name!r} cannot solve this model: {reason}")
         self.model = model
-        self.method = method
-        self.options = {**self.defaults, **options}
+        self.shape = (model.nz, model.ns)
+        self.t = self.t_old = 0.0
+        self.y = None
+
+    @classmethod
+    def defaults(cls) -> dict:
+        """Option name -> default."""
+        return {o.name: o.default for o in cls.options}
+
+    @classmethod
+    def unsupported(cls, model, settings) -> str | None:
+        """Why this method cannot serve ``model`` with ``settings``, or None."""
+        return None
+
+    def integrate(self, phi0, t_eval, t_end, *, steady_tol=None, progress=None):
+        """Integrate from 0 to ``t_end``; a :class:`._loop.RawSolution`."""
+        from ._loop import integrate
+
+        return integrate(self, phi0, t_eval, t_end, steady_tol=steady_tol, progress=progress)
+
+    # -- the stepping contract ----------------------------------------------------
+    @abc.abstractmethod
+    def start(self, phi0, t_eval, t_end, steady_tol, run) -> None:
+        """Set up the run from the flat state ``phi0``; sets ``self.y``."""
 
     @abc.abstractmethod
-    def integrate(self, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -> RawSolution:
-        """Integrate from 0 to ``t_end``; see the module docstring."""
+    def advance(self, t_next, budget) -> int:
+        """Step towards ``t_end``; ``t_next`` is the next output time (adapters that
+        land on outputs stop there), ``budget`` the steps left.  Updates ``self.t``,
+        ``self.t_old`` (the start of the last internal step) and ``self.y``;
+        returns the number of steps taken."""
+
+    @abc.abstractmethod
+    def state_at(self, t) -> np.ndarray:
+        """The flat state at ``t`` in ``[self.t_old, self.t]`` or at an output time landed on."""
+
+    def rhs(self, y) -> np.ndarray:
+        """The flat RHS as numpy (counted by the loop)."""
+        return self.model.tendency(y.reshape(self.shape), np).reshape(-1)
+
+    def criterion(self) -> float:
+        """``int int |dphi/dt| dz ds`` at ``self.y``."""
+        return float(steady_criterion(self.model, self.run.rhs(self.y).reshape(self.shape)))
+
+    def crossing(self, tol) -> float | None:
+        """The time in the last step at which the criterion fell to ``tol``, or None.
+
+        By default the criterion is evaluated at the step's end and the
+        crossing located by Brent's method on the dense output.
+        """
+        if self.criterion() > tol:
+            return None
+        from scipy.optimize import brentq
+
+        g = lambda t: steady_criterion(  # noqa: E731
+            self.model, self.run.rhs(self.state_at(t)).reshape(self.shape)) - tol
+        if g(self.t_old) <= 0:
+            return self.t_old
+        return brentq(g, self.t_old, self.t, xtol=1e-13 * max(1.0, self.t), rtol=4 * np.finfo(float).eps)

@@ -4,130 +4,111 @@
 paper; ``tvd-ssprk2`` and ``tvd-ssprk3`` are the SSPRK(2,2) and SSPRK(3,3)
 Runge-Kutta methods of Shu & Osher, convex combinations of forward-Euler
 steps that keep the TVD property at the same step bound.  The step is
-recomputed every step from the combined bound
+recomputed every step from the model's terms (:meth:`Model.tendency_and_rate`)
 
     dt = cfl / (max|v| / dz + 2 D / dz^2)
 
-and shortened to land exactly on every output time.
+and shortened to land exactly on every output time.  The steady-state
+crossing is located linearly in the criterion within the last step, and the
+state there linearly between the step's end points.
 """
 
 from __future__ import annotations
 
 import math
-import time
+from typing import ClassVar
 
 import numpy as np
 
 from .._diagnostics import crossing_time, steady_criterion
-from .._errors import SolverError
-from .._operators import tendency_and_speed
-from ._base import Integrator, RawSolution, empty_stats
+from ._base import Integrator
+from ._options import Real, max_steps
 
 # Shu-Osher form: stage k is a * phi_n + b * (u + dt L(u)) with u the last stage.
-_SCHEMES = {
-    "tvd": ((),),
-    "tvd-ssprk2": ((), (0.5, 0.5)),
-    "tvd-ssprk3": ((), (0.75, 0.25), (1.0 / 3.0, 2.0 / 3.0)),
-}
+EULER = ((),)
+SSPRK2 = ((), (0.5, 0.5))
+SSPRK3 = ((), (0.75, 0.25), (1.0 / 3.0, 2.0 / 3.0))
+
+TVD_OPTIONS = (Real("cfl", 0.4, "fraction of the stable explicit step", low=0.0, high=1.0, closed_high=True),
+               max_steps(10_000_000))
 
 
-class TVD(Integrator):
-    """Explicit TVD integrators: ``tvd`` (forward Euler), ``tvd-ssprk2``, ``tvd-ssprk3``.
+class ExplicitTVD(Integrator):
+    """Explicit TVD schemes in Shu-Osher form, stepped with numpy.
 
     Options
     -------
     cfl : float
         Fraction of the stable step, in (0, 1]; default 0.4.
     max_steps : int
-        Steps allowed before giving up; default 10 000 000.
+        Steps allowed over the whole run; default 10 000 000.
     """
 
-    names = tuple(_SCHEMES)
-    defaults = {"cfl": 0.4, "max_steps": 10_000_000}
-    schemes = _SCHEMES
+    stages: ClassVar[tuple]
+    options = TVD_OPTIONS
 
-    def __init__(self, model, method, **options):
-        super().__init__(model, method, **options)
-        cfl = self.options["cfl"]
-        if isinstance(cfl, bool) or not isinstance(cfl, (int, float)) or not 0 < cfl <= 1:
-            raise ValueError(f"option 'cfl' must be a number in (0, 1], got {cfl!r}")
-        steps = self.options["max_steps"]
-        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
-            raise ValueError(f"option 'max_steps' must be a non-negative integer, got {steps!r}")
-        self.stages = self.schemes[method]
+    def start(self, y0, t_eval, t_end, steady_tol, run):
+        self.phi = self.prev_phi = y0.reshape(self.shape).copy()
+        self.y = self.phi.reshape(-1)
+        self.dphi, self.rate = self._tendency(self.phi)
+        self.steady = steady_tol is not None
+        self.crit = self.crit_old = self._criterion(self.dphi)
 
-    def stable_step(self, speed):
-        dz = self.model.grid.dz
-        rate = speed / dz + 2.0 * self.model.D / dz**2
-        return math.inf if rate == 0 else self.options["cfl"] / rate
+    def _tendency(self, u):
+        self.run.stats["rhs_evals"] += 1
+        return self.model.tendency_and_rate(u, np)
 
-    def integrate(self, phi0, t_eval, t_end, *, steady_tol=None, progress=None):
-        model, stats = self.model, empty_stats()
-        L = lambda u: tendency_and_speed(model, u, np)  # noqa: E731
-        start = time.perf_counter()
-        t, phi = 0.0, np.array(phi0, dtype=float)
-        out_t, out_y = [], []
-        targets = list(t_eval)
-        prev_t, prev_crit, prev_phi = None, None, None
-        while True:
-            while targets and targets[0] <= t:
-                out_t.append(targets.pop(0))
-                out_y.append(phi.reshape(-1).copy())
-            dphi, speed = L(phi)
-            stats["rhs_evals"] += 1
-            if steady_tol is not None:
-                crit = float(steady_criterion(model, dphi))
-                if crit <= steady_tol:
-                    state = phi
-                    if prev_t is not None:  # crossing and state linear within the last step
-                        ts = crossing_time([prev_t, t], [prev_crit, crit], steady_tol)
-                        theta = (ts - prev_t) / (t - prev_t)
-                        state = prev_phi + theta * (phi - prev_phi)
-                        while out_t and out_t[-1] > ts:
-                            out_t.pop()
-                            out_y.pop()
-                    else:
-                        ts = t
-                    out_t.append(ts)
-                    out_y.append(state.reshape(-1).copy())
-                    return self._finish(out_t, out_y, stats, start, ts)
-                prev_t, prev_crit, prev_phi = t, crit, phi
-            if t >= t_end:
-                break
-            if stats["steps"] >= self.options["max_steps"]:
-                raise SolverError(self.method, t, self._timed(stats, start), "too many steps",
-                                  "raise max_steps or shorten t_end")
-            dt = self.stable_step(float(speed))
-            stop = min(targets[0] if targets else t_end, t_end)
-            if t + dt >= stop or not math.isfinite(dt):
-                dt, t_new = stop - t, stop
-            else:
-                t_new = t + dt
-            phi = self._step(phi, dphi, dt, L, stats)
-            stats["steps"] += 1
-            if not np.all(np.isfinite(phi)):
-                raise SolverError(self.method, t, self._timed(stats, start),
-                                  "the state became NaN or infinite",
-                                  "lower cfl or check the scene's parameters")
-            t = t_new
-            if progress is not None and stats["steps"] % 200 == 0:
-                progress(t)
-        return self._finish(out_t, out_y, stats, start, None)
+    def _criterion(self, dphi):
+        return float(steady_criterion(self.model, dphi)) if self.steady else math.nan
 
-    def _step(self, phi, dphi, dt, L, stats):
-        u = phi + dt * dphi
+    def step_size(self, t_next) -> tuple[float, float]:
+        """``(dt, t_new)``: the stable step, shortened to land on ``t_next``."""
+        rate = float(self.rate)
+        dt = math.inf if rate == 0 else self.settings["cfl"] / rate
+        if self.t + dt >= t_next or not math.isfinite(dt):
+            return t_next - self.t, t_next
+        return dt, self.t + dt
+
+    def advance(self, t_next, budget):
+        dt, t_new = self.step_size(t_next)
+        u = self.phi + dt * self.dphi
         for a, b in self.stages[1:]:
-            du, _ = L(u)
-            stats["rhs_evals"] += 1
-            u = a * phi + b * (u + dt * du)
-        return u
+            du, _ = self._tendency(u)
+            u = a * self.phi + b * (u + dt * du)
+        self.prev_phi, self.phi, self.y = self.phi, u, u.reshape(-1)
+        self.t_old, self.t = self.t, t_new
+        self.dphi, self.rate = self._tendency(u)
+        self.crit_old, self.crit = self.crit, self._criterion(self.dphi)
+        return 1
 
-    @staticmethod
-    def _timed(stats, start):
-        stats["wall_time"] = time.perf_counter() - start
-        return stats
+    def criterion(self):
+        return self.crit
 
-    def _finish(self, out_t, out_y, stats, start, t_steady):
-        self._timed(stats, start)
-        return RawSolution(t=np.asarray(out_t, dtype=float), y=np.asarray(out_y),
-                           stats=stats, t_steady=t_steady)
+    def crossing(self, tol):
+        if self.crit > tol:
+            return None
+        return crossing_time([self.t_old, self.t], [self.crit_old, self.crit], tol)
+
+    def state_at(self, t):
+        if t == self.t:
+            return self.y
+        theta = (t - self.t_old) / (self.t - self.t_old)
+        return (self.prev_phi + theta * (self.phi - self.prev_phi)).reshape(-1)
+
+
+class TVDEuler(ExplicitTVD):
+    name = "tvd"
+    description = "explicit forward Euler on the limited flux (the paper's scheme, eq. 4.1)"
+    stages = EULER
+
+
+class TVDSSPRK2(ExplicitTVD):
+    name = "tvd-ssprk2"
+    description = "explicit SSPRK(2,2), TVD at the same step bound"
+    stages = SSPRK2
+
+
+class TVDSSPRK3(ExplicitTVD):
+    name = "tvd-ssprk3"
+    description = "explicit SSPRK(3,3), TVD at the same step bound"
+    stages = SSPRK3

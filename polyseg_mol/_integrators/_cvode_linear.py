@@ -1,0 +1,88 @@
+"""CVODE's linear solvers as strategies: each gives the scikit-sundae options it needs.
+
+- :class:`BandDQ`: SUNDIALS' banded difference-quotient Jacobian (no N x N
+  template: neither ``jacfn`` nor ``sparsity`` is passed with ``band``).
+- :class:`SparseExact`: the exact Jacobian from coloured forward-mode AD, as
+  CSC data for SuperLU_MT.
+- :class:`PreconditionedGMRES`: matrix-free GMRES with JAX Jacobian-vector
+  products and the size-separable banded preconditioner of
+  :mod:`polyseg_mol._preconditioner`.
+"""
+
+from __future__ import annotations
+
+import abc
+
+from .._jacobian import ColouredJacobian, half_bandwidth, structure
+from .._jax import compiled
+from .._preconditioner import SeparablePreconditioner
+
+
+class LinearSolver(abc.ABC):
+    """How CVODE solves its Newton systems for one model."""
+
+    #: whether SUNDIALS computes the Jacobians itself (then it counts them)
+    solver_counts_jacobians = False
+    #: whether GMRES iterations are counted as ``linear_solves`` (else None)
+    counts_linear_solves = False
+
+    @abc.abstractmethod
+    def options(self, model, run, y0, settings) -> dict:
+        """scikit-sundae options; compilations inside ``run.compiling()``."""
+
+
+class BandDQ(LinearSolver):
+    solver_counts_jacobians = True
+
+    def options(self, model, run, y0, settings):
+        band = half_bandwidth(model)
+        return dict(linsolver="band", lband=band, uband=band)
+
+
+class SparseExact(LinearSolver):
+    def options(self, model, run, y0, settings):
+        st = structure(model)
+        jac = ColouredJacobian(model, st)
+        run.warm("jvp_batch", jac.csc_data, y0)
+        stats = run.stats
+
+        def jacfn(t, y, yp, JJ):
+            stats["jac_evals"] += 1
+            stats["rhs_evals"] += jac.n_colours
+            JJ[:] = jac.csc_data(y)
+
+        return dict(linsolver="sparse", sparsity=st.pattern, jacfn=jacfn)
+
+
+class PreconditionedGMRES(LinearSolver):
+    counts_linear_solves = True
+
+    def options(self, model, run, y0, settings):
+        import numpy as np
+        import sksundae as sun
+
+        jvp = compiled(model, "jvp")
+        pre = SeparablePreconditioner(model)
+        run.warm("jvp", jvp, y0, y0)
+        run.warm("jvp_batch_decoupled", pre.setup, y0)
+        run.warm("banded", lambda: (pre.factor(0.1), pre.solve(y0)))
+        stats = run.stats
+
+        def jvsolve(t, y, yp, v, Jv):
+            stats["linear_solves"] += 1
+            Jv[:] = np.asarray(jvp(y, v))
+
+        def psetup(t, y, yp, jok, jnew, gamma):
+            if not jok:  # otherwise the stored J_sep is refactored with the new gamma
+                pre.setup(y)
+                stats["jac_evals"] += 1
+                stats["rhs_evals"] += 2 * pre.r + 1
+            jnew[0] = int(not jok)
+            pre.factor(gamma)
+
+        def psolve(t, y, yp, rvec, zvec, gamma, delta, lr):
+            zvec[:] = pre.solve(rvec)
+
+        return dict(linsolver="gmres", krylov_dim=settings["krylov_dim"],
+                    jactimes=sun.cvode.CVODEJacTimes(None, jvsolve),
+                    precond=sun.cvode.CVODEPrecond(psetup, psolve))

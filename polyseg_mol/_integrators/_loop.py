@@ -1,0 +1,146 @@
+"""The one integration loop: outputs, steady-state stop, step budget, checks, statistics.
+
+:func:`integrate` drives any :class:`~._base.Integrator` through its
+stepping contract.  It records the state at every requested output time,
+stops at the steady state when asked (the paper's criterion
+``int int |dphi/dt| dz ds <= steady_tol``; the crossing time is
+``t_steady``, later outputs are dropped and the state at the crossing is
+appended), enforces ``max_steps``, checks that the state stays finite,
+reports progress, and turns every failure into a
+:class:`~polyseg_mol.SolverError` carrying the statistics.
+
+Statistics (:data:`STAT_KEYS`): counts are exact or ``None`` where the
+method does not expose them; ``wall_time`` excludes the compilation that
+``compile_time`` reports.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._errors import SolverError
+
+STAT_KEYS = ("steps", "rejected_steps", "rhs_evals", "jac_evals", "linear_solves",
+             "wall_time", "compile_time")
+
+NONFINITE = ("the state became NaN or infinite",
+             "lower cfl or loosen rtol/atol, use a smooth limiter (vanalbada), or check the scene")
+
+
+def empty_stats() -> dict:
+    return {k: (0.0 if k.endswith("time") else 0) for k in STAT_KEYS}
+
+
+class StepFailure(Exception):
+    """Raised by an integrator's ``advance``: why it stopped, and what to try."""
+
+    def __init__(self, reason, suggestion, t=None, steps=0):
+        super().__init__(reason)
+        self.reason, self.suggestion, self.t, self.steps = reason, suggestion, t, steps
+
+
+@dataclass
+class RawSolution:
+    """What the loop returns: times, flat states (nt, N), stats, steady time."""
+
+    t: np.ndarray
+    y: np.ndarray
+    stats: dict = field(default_factory=empty_stats)
+    t_steady: float | None = None
+
+
+class Run:
+    """The per-run state an integrator sees: statistics, the counted RHS, compile timing,
+    and the run's progress callback."""
+
+    def __init__(self, stepper, progress):
+        self.stats = empty_stats()
+        self.progress = progress
+        self._stepper = stepper
+
+    def rhs(self, y):
+        """The integrator's numpy RHS, counted in ``rhs_evals``."""
+        self.stats["rhs_evals"] += 1
+        return self._stepper.rhs(y)
+
+    def program(self, key, build):
+        """The model's cached program ``key``; its build on first use counts as ``compile_time``."""
+        cache = self._stepper.model.programs
+        if key in cache:
+            return cache.get(key, build)
+        with self.compiling():
+            return cache.get(key, build)
+
+    def warm(self, key, fn, *args):
+        """Call the jitted ``fn`` once to compile it, the first time the model uses ``key``."""
+        if self._stepper.model.programs.first_use(key):
+            import jax
+
+            with self.compiling():
+                jax.block_until_ready(fn(*args))
+
+    @contextlib.contextmanager
+    def compiling(self):
+        """Time spent inside is ``compile_time``, not ``wall_time``."""
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.stats["compile_time"] += time.perf_counter() - start
+
+
+def integrate(stepper, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -> RawSolution:
+    """Integrate ``stepper`` from ``t = 0`` to ``t_end``; see the module docstring."""
+    run = stepper.run = Run(stepper, progress)
+    stats = run.stats
+    max_steps = stepper.settings["max_steps"]
+    start = time.perf_counter()
+    out_t, out_y = [], []
+    t_steady = None
+
+    def record(t, y):
+        y = np.array(y, dtype=float)
+        if not np.all(np.isfinite(y)):
+            raise StepFailure(*NONFINITE, t=t)
+        out_t.append(float(t))
+        out_y.append(y)
+
+    try:
+        y0 = np.asarray(phi0, dtype=float).reshape(-1)
+        if not np.all(np.isfinite(y0)):
+            raise StepFailure("the initial state is not finite", "check the scene's initial mixture")
+        stepper.start(y0, np.asarray(t_eval, dtype=float), float(t_end), steady_tol, run)
+        targets = deque(float(t) for t in t_eval)
+        if steady_tol is not None and stepper.criterion() <= steady_tol:
+            t_steady = 0.0
+        while t_steady is None and targets and targets[0] <= 0.0:
+            record(targets.popleft(), y0)
+        while t_steady is None and stepper.t < t_end:
+            if stats["steps"] >= max_steps:
+                raise StepFailure("too many steps", "raise max_steps, or use an implicit method")
+            t_next = targets[0] if targets else t_end
+            stats["steps"] += stepper.advance(min(t_next, t_end), max_steps - stats["steps"])
+            if not np.all(np.isfinite(stepper.y)):
+                raise StepFailure(*NONFINITE)
+            if steady_tol is not None:
+                t_steady = stepper.crossing(steady_tol)
+            while targets and (targets[0] <= stepper.t if t_steady is None else targets[0] < t_steady):
+                ti = targets.popleft()
+                record(ti, stepper.state_at(ti))
+            if progress is not None:
+                progress(stepper.t if t_steady is None else t_steady)
+        if t_steady is not None:
+            record(t_steady, stepper.state_at(t_steady) if t_steady > 0 else y0)
+    except StepFailure as failure:
+        stats["steps"] += failure.steps
+        stats["wall_time"] = time.perf_counter() - start - stats["compile_time"]
+        t_fail = stepper.t if failure.t is None else failure.t
+        raise SolverError(stepper.name, float(t_fail), stats, failure.reason, failure.suggestion) from None
+    stats["wall_time"] = time.perf_counter() - start - stats["compile_time"]
+    return RawSolution(t=np.asarray(out_t, dtype=float),
+                       y=np.asarray(out_y).reshape(len(out_t), y0.size), stats=stats, t_steady=t_steady)

@@ -1,0 +1,121 @@
+"""Declared integrator options: a name, a type, a range and a default.
+
+An integrator lists its options as a tuple of :class:`Option` objects; a
+value outside its range is a ``ValueError`` naming the option, the method
+and what is allowed, raised before any work.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Option:
+    """One option of an integrator.
+
+    Parameters
+    ----------
+    name : str
+    default : object
+    doc : str
+        One line for ``polyseg methods`` and the docs.
+    """
+
+    name: str
+    default: object
+    doc: str
+
+    def accepts(self, value) -> bool:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    @property
+    def allowed(self) -> str:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def validate(self, value, method: str):
+        """``value`` converted to the option's type; ``ValueError`` if it is not allowed."""
+        if not self.accepts(value):
+            raise ValueError(f"option {self.name!r} of method {method!r}: must be {self.allowed}, "
+                             f"got {value!r}")
+        return self.convert(value)
+
+    def convert(self, value):
+        return value
+
+
+@dataclass(frozen=True)
+class Real(Option):
+    """A finite real number in ``(low, high)``; ``closed_high`` includes ``high``."""
+
+    low: float = -math.inf
+    high: float = math.inf
+    closed_high: bool = False
+
+    def accepts(self, value) -> bool:
+        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+            return False
+        return self.low < value and (value <= self.high if self.closed_high else value < self.high)
+
+    @property
+    def allowed(self) -> str:
+        return f"a number in ({self.low:g}, {self.high:g}{']' if self.closed_high else ')'}"
+
+    def convert(self, value):
+        return float(value)
+
+
+@dataclass(frozen=True)
+class Integer(Option):
+    """An integer of at least ``minimum``."""
+
+    minimum: int = 0
+
+    def accepts(self, value) -> bool:
+        return not isinstance(value, bool) and isinstance(value, numbers.Integral) and value >= self.minimum
+
+    @property
+    def allowed(self) -> str:
+        return f"an integer >= {self.minimum}"
+
+    def convert(self, value):
+        return int(value)
+
+
+@dataclass(frozen=True)
+class Choice(Option):
+    """One of ``choices``."""
+
+    choices: tuple = ()
+
+    def accepts(self, value) -> bool:
+        return isinstance(value, str) and value in self.choices
+
+    @property
+    def allowed(self) -> str:
+        return "one of " + ", ".join(repr(c) for c in self.choices)
+
+
+@dataclass(frozen=True)
+class Flag(Option):
+    """True or False."""
+
+    def accepts(self, value) -> bool:
+        return isinstance(value, bool)
+
+    @property
+    def allowed(self) -> str:
+        return "True or False"
+
+
+def tolerances(rtol=1e-6, atol=1e-9) -> tuple[Option, Option]:
+    """The ``rtol`` and ``atol`` options of an adaptive method."""
+    return (Real("rtol", rtol, "relative tolerance", low=0.0, high=1.0),
+            Real("atol", atol, "absolute tolerance", low=0.0, high=1.0))
+
+
+def max_steps(default: int) -> Option:
+    """The step budget of a run: a run that needs more fails with ``SolverError``."""
+    return Integer("max_steps", default, "steps allowed over the whole run", minimum=1)
