@@ -73,18 +73,6 @@ REPEAT_BELOW = 15.0  # adaptive runs faster than this (s) are timed --repeat tim
 # -- setup ---------------------------------------------------------------------------
 
 
-def register_local(verbose=False):
-    """Register ``TVDJax`` (``tvd-jax`` ...) when the registry does not list it yet."""
-    from polyseg_mol import _integrators
-    from polyseg_mol._integrators._tvd_jax import TVDJax
-
-    added = [n for n in TVDJax.names if n not in _integrators.METHODS]
-    for name in added:
-        _integrators.METHODS[name] = TVDJax
-    if added and verbose:
-        print(f"note: registered {', '.join(added)} locally (not yet in polyseg_mol._integrators.METHODS)")
-
-
 def scene_for(nz, ns, t_end, limiter):
     import polyseg_mol as pm
 
@@ -317,7 +305,6 @@ def method_task(task):
     from polyseg_mol._jax import jax_modules
 
     jax_modules()
-    register_local()
     scene = scene_for(task["nz"], task["ns"], task["t_end"], task["limiter"])
     base_rss = rss_mb()
     if is_explicit(task["method"]):
@@ -343,7 +330,6 @@ def paired_task(task):
     import polyseg_mol as pm
 
     quiet()
-    register_local()
     if task.get("builtin"):
         scene = pm.Scene.builtin(task["builtin"]).replace(limiter=task["limiter"])
     else:
@@ -459,9 +445,7 @@ def main_study(args, methods):
         "process)")
     rows = {}
     for method in methods:
-        if method not in pm.METHODS:
-            log(f"  {method}: not registered in polyseg_mol._integrators.METHODS — skipped")
-            continue
+        pm._integrators.get_integrator(method)  # an unknown name fails here, before any work
         log(f"  {method}:")
         task = dict(method=method, nz=nz, ns=ns, t_end=T, limiter=args.limiter, ref=ref,
                     target=args.target,
@@ -798,7 +782,6 @@ def main(argv=None):
     from polyseg_mol._jax import jax_modules
 
     jax_modules()
-    register_local(verbose=True)
     log(f"# bench_integrators  {time.strftime('%Y-%m-%d %H:%M')}\n\nmachine: {machine()}\n"
         f"command: python {' '.join(sys.argv)}\ncommit: {git_head()}")
     start = time.perf_counter()

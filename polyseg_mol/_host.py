@@ -20,7 +20,7 @@ _tokens = itertools.count(1)
 
 @contextlib.contextmanager
 def registered(run):
-    """Register ``run`` (with ``stats`` and ``progress``) while the block runs; yield its token."""
+    """Register ``run`` (with ``counts`` and ``progress``) while the block runs; yield its token."""
     with _lock:
         token = next(_tokens)
         _active[token] = run
@@ -37,7 +37,7 @@ def _run(token):
 
 
 def count(key):
-    """A callback ``cb(token, *_)`` that adds one to ``stats[key]`` of the token's run."""
+    """A callback ``cb(token, *_)`` that adds one to ``counts[key]`` of the token's run."""
 
     def callback(token, *_):
         run = _run(token)

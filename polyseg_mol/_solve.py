@@ -84,7 +84,7 @@ def solve(scene, method: str = "tvd", t_eval=None, rtol=None, atol=None, *,
     for name, value in (("rtol", rtol), ("atol", atol)):
         if value is not None:
             if not cls.adaptive:
-                raise ValueError(f"{name}: method {method!r} is explicit and has no tolerances; "
+                raise ValueError(f"rtol/atol: method {method!r} is explicit and has no tolerances; "
                                  "control its accuracy with cfl")
             options[name] = value
     if steady_tol is not None:

@@ -21,7 +21,6 @@ import pytest
 
 from polyseg_mol import LIMITERS, Model, Scene
 from polyseg_mol._jax import compiled
-from polyseg_mol._operators import tendency
 
 NZ = 8
 # max |f_numpy - f_jax| <= TOL * max(1, max |f_numpy|)
@@ -63,7 +62,7 @@ def _check_backends_agree(model, random_state, seed_text, normalised=True):
         else:
             phi = 0.5 + rng.random((model.nz, model.ns))
         assert np.all(phi >= 0)
-        ref = tendency(model, phi, np)
+        ref = model.tendency(phi, np)
         got = np.asarray(f_jax(phi.reshape(-1))).reshape(phi.shape)
         assert got.dtype == np.float64
         scale = max(1.0, float(np.max(np.abs(ref))))
@@ -131,4 +130,4 @@ def test_rheology_does_not_change_the_rhs(random_state):
     plain = _model("two", 0.01, True, False)
     flowing = _model("two", 0.01, True, True)
     phi = random_state(plain, rng)
-    np.testing.assert_array_equal(tendency(plain, phi, np), tendency(flowing, phi, np))
+    np.testing.assert_array_equal(plain.tendency(phi, np), flowing.tendency(phi, np))

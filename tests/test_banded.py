@@ -63,8 +63,8 @@ def test_a_zero_pivot_is_detected_and_the_fallback_handles_it():
 @pytest.mark.parametrize("limiter", ["superbee", "upwind"])
 def test_preconditioner_paths_agree(limiter, monkeypatch):
     """``P^-1 r`` by the unpivoted scans and by LAPACK (forced) agree to round-off."""
-    from polyseg_mol._integrators._cvode import SeparablePreconditioner
     from polyseg_mol._mixture import initial_phi
+    from polyseg_mol._preconditioner import SeparablePreconditioner
 
     scene = pm.Scene.builtin("paper-fig2").replace(limiter=limiter)
     model = pm.Model.from_scene(scene)

@@ -11,7 +11,6 @@ import pytest
 
 import polyseg_mol as pm
 from polyseg_mol import LIMITERS, Scene
-from polyseg_mol._operators import face_fluxes
 
 TVD_METHODS = ("tvd", "tvd-ssprk2", "tvd-ssprk3")
 FIG2_T = np.linspace(0.0, 25.0, 26)
@@ -65,7 +64,11 @@ def test_partition_of_unity_consistent_flux(which, method, long_run):
 
 
 def test_paper_flux_partition_drift_is_real_and_reported(solved, fig2_scene):
-    """DESIGN.md section 3: per-size upwinding drifts ~1.5 % on the paper case (dz = 0.05)."""
+    """Per-size upwinding drifts by 1.479e-2 on the paper case (dz = 0.05), as README.md reports.
+
+    The README's table comes from ``comparisons/fig2_paper.py`` (outputs every 0.1); the
+    maximum lies at t = 2.5, which these outputs (every 0.25) include too.
+    """
     t = np.linspace(0.0, 25.0, 101)
     paper = solved(fig2_scene.replace(flux="paper"), "tvd", t)
     consistent = solved(fig2_scene, "tvd", t)
@@ -73,7 +76,7 @@ def test_paper_flux_partition_drift_is_real_and_reported(solved, fig2_scene):
     print(f"paper-flux partition drift on paper-fig2, max over t in [0, 25]: {drift:.6g} "
           f"(at t = {paper.t[np.argmax(paper.partition_error)]:g}); consistent: "
           f"{partition_error(consistent):.3g}")
-    assert drift > 1e-4
+    assert drift == pytest.approx(1.479e-2, abs=5e-6)
     assert paper.partition_error.max() == pytest.approx(drift, rel=1e-12)
     assert partition_error(consistent) < 1e-12
     # The paper flux still conserves every class: it is in flux form.
@@ -185,11 +188,11 @@ def steady_run(solved, bi_scene):
 
 def test_steady_state_has_zero_net_face_flux(steady_run):
     r = steady_run
-    ff = face_fluxes(r.model, r.phi[-1], np)
-    adv = np.abs(ff.advective).max()
+    advective, diffusive = (term.flux(r.phi[-1], np) for term in r.model.terms)
+    adv = np.abs(advective).max()
     assert adv > 1e-2  # segregation and diffusion balance; neither vanishes
-    assert np.abs(ff.diffusive).max() > 1e-2
-    assert np.abs(ff.total).max() < 1e-6 * adv
+    assert np.abs(diffusive).max() > 1e-2
+    assert np.abs(advective + diffusive).max() < 1e-6 * adv
     # And the profile is no longer moving.
     assert np.abs(r.phi[-1] - r.phi[-2]).max() < 1e-6
 

@@ -12,27 +12,14 @@ import math
 import numpy as np
 import pytest
 
-pytest.importorskip("diffrax")
-pytest.importorskip("lineax")
+import polyseg_mol as pm
+from polyseg_mol import _integrators
+from polyseg_mol._integrators._diffrax import DENSE_MAX
+from polyseg_mol._model import model_and_initial_state
 
-import polyseg_mol as pm  # noqa: E402
-from polyseg_mol import _integrators  # noqa: E402
-from polyseg_mol._integrators._diffrax import DENSE_MAX, DiffraxAdapter  # noqa: E402
-from polyseg_mol._model import model_and_initial_state  # noqa: E402
-
-METHODS = DiffraxAdapter.names
+METHODS = ("diffrax-kvaerno5", "diffrax-kencarp4", "diffrax-tsit5")
 RTOL = 1e-8
-
-
-@pytest.fixture(scope="module", autouse=True)
-def registered():
-    """Register the adapter unless the registry already serves it."""
-    mp = pytest.MonkeyPatch()
-    for name in METHODS:
-        if name not in _integrators.METHODS:
-            mp.setitem(_integrators.METHODS, name, DiffraxAdapter)
-    yield
-    mp.undo()
+STEP_BUDGET = 5000  # as in test_stiff_integrators: the runs share its compiled programs
 
 
 @pytest.fixture(scope="module")
@@ -46,8 +33,8 @@ def reference(fig2):
 
 
 @pytest.fixture(scope="module")
-def solutions(registered, fig2):
-    return {m: pm.solve(fig2, m, rtol=RTOL) for m in METHODS}
+def solutions(fig2):
+    return {m: pm.solve(fig2, m, rtol=RTOL, max_steps=STEP_BUDGET) for m in METHODS}
 
 
 @pytest.fixture(scope="module")
@@ -76,8 +63,8 @@ def test_conserves_mass_and_partition(method, solutions):
 def test_stats_are_unified(method, solutions):
     s = solutions[method].stats
     assert set(s) >= set(_integrators.STAT_KEYS)
-    assert s["steps"] > 0 and s["rejected_steps"] >= 0
-    assert s["wall_time"] > 0 and s["compile_time"] >= 0
+    assert s["steps"] > 0 and isinstance(s["rejected_steps"], int)
+    assert s["wall_time"] > 0
     if method == "diffrax-tsit5":
         assert s["jac_evals"] == 0
         assert s["rhs_evals"] == 6 * (s["steps"] + s["rejected_steps"]) + 2
@@ -94,18 +81,20 @@ def test_rhs_formula_matches_exact_count(solutions, fig2):
 
 
 def test_rerun_and_new_tolerances_do_not_recompile(solutions, fig2):
-    again = pm.solve(fig2, "diffrax-tsit5", rtol=RTOL)
+    assert solutions["diffrax-tsit5"].stats["compile_time"] > 0
+    again = pm.solve(fig2, "diffrax-tsit5", rtol=RTOL, max_steps=STEP_BUDGET)
     assert again.stats["compile_time"] == 0.0
     np.testing.assert_array_equal(again.phi, solutions["diffrax-tsit5"].phi)
-    looser = pm.solve(fig2, "diffrax-tsit5", rtol=1e-5, atol=1e-7)
+    looser = pm.solve(fig2, "diffrax-tsit5", rtol=1e-5, atol=1e-7, max_steps=STEP_BUDGET)
     assert looser.stats["compile_time"] == 0.0
     assert looser.stats["steps"] < again.stats["steps"]
 
 
 @pytest.fixture(scope="module")
-def steady(registered, bidisperse):
+def steady(bidisperse):
     ts = pm.segregation_time(bidisperse)  # the paper's TVD scheme
-    return ts, {m: pm.solve(bidisperse, m, rtol=RTOL, steady_tol=0.01) for m in METHODS}
+    return ts, {m: pm.solve(bidisperse, m, rtol=RTOL, steady_tol=0.01, max_steps=STEP_BUDGET)
+                for m in METHODS}
 
 
 @pytest.mark.parametrize("method", METHODS)
@@ -141,7 +130,7 @@ def test_nonfinite_initial_state_fails_loudly(fig2):
     phi0 = phi0.copy()
     phi0[3, 4] = np.nan
     with pytest.raises(pm.SolverError, match="not finite") as info:
-        DiffraxAdapter(model, "diffrax-tsit5").integrate(phi0, fig2.output_times, fig2.t_end)
+        pm.METHODS["diffrax-tsit5"](model).integrate(phi0, fig2.output_times, fig2.t_end)
     assert info.value.t_reached == 0.0
 
 
@@ -155,16 +144,17 @@ def test_progress_is_reported(fig2):
 
 def test_options_are_checked(fig2):
     model, _ = model_and_initial_state(fig2)
+    kvaerno5 = pm.METHODS["diffrax-kvaerno5"]
     with pytest.raises(ValueError, match="cfl"):
-        DiffraxAdapter(model, "diffrax-kvaerno5", cfl=0.5)
+        kvaerno5(model, cfl=0.5)
     with pytest.raises(ValueError, match="linear_solver"):
-        DiffraxAdapter(model, "diffrax-kvaerno5", linear_solver="lu")
+        kvaerno5(model, linear_solver="lu")
     with pytest.raises(ValueError, match="max_steps"):
-        DiffraxAdapter(model, "diffrax-kvaerno5", max_steps=0)
+        kvaerno5(model, max_steps=0)
     big, _ = model_and_initial_state(fig2.replace(nz=DENSE_MAX // fig2.n_sizes + 10))
     with pytest.raises(ValueError, match="dense"):
-        DiffraxAdapter(big, "diffrax-kvaerno5", linear_solver="dense")
-    DiffraxAdapter(big, "diffrax-kvaerno5")  # the structured default is fine
+        kvaerno5(big, linear_solver="dense")
+    kvaerno5(big)  # the structured default is fine
 
 
 @pytest.mark.parametrize("nz", [20, 21])
@@ -175,18 +165,16 @@ def test_structured_linear_solvers_are_exact(fig2, nz):
     import jax.numpy as jnp
     import lineax as lx
 
-    from polyseg_mol._integrators._diffrax import _linear_solvers
-    from polyseg_mol._operators import diffusive_flux, divergence, tendency
-
-    SizeTridiagonal, BlockTridiagonal, _ = _linear_solvers()
+    from polyseg_mol._integrators._diffrax_linear import BlockTridiagonal, SizeTridiagonal
+    from polyseg_mol._terms import Diffusion
     model, phi0 = model_and_initial_state(fig2.replace(nz=nz, limiter="vanalbada"))
     shape = (model.nz, model.ns)
     y = jnp.asarray(phi0.reshape(-1)) + 0.01 * jnp.sin(jnp.arange(phi0.size))
     cases = [
-        (lambda v: tendency(model, v.reshape(shape), jnp).reshape(-1),
-         BlockTridiagonal(nz=model.nz, ns=model.ns, count=False, r=2)),
-        (lambda v: divergence(model, diffusive_flux(model, v.reshape(shape)), jnp).reshape(-1),
-         SizeTridiagonal(nz=model.nz, ns=model.ns, count=False)),
+        (lambda v: model.tendency(v.reshape(shape), jnp).reshape(-1),
+         BlockTridiagonal(nz=model.nz, ns=model.ns, r=2)),
+        (lambda v: model.tendency(v.reshape(shape), jnp, terms=(model.term(Diffusion),)).reshape(-1),
+         SizeTridiagonal(nz=model.nz, ns=model.ns)),
     ]
     b = jnp.cos(jnp.arange(y.size) * 1.0)
     k0 = jnp.full_like(y, 0.1)

@@ -21,9 +21,8 @@ import pytest
 import scipy.sparse as sp
 
 from polyseg_mol import Model, Scene
-from polyseg_mol._jacobian import ColouredJacobian, is_valid_colouring, stencil_radius, structure
+from polyseg_mol._jacobian import ColouredJacobian, is_valid_colouring, structure
 from polyseg_mol._jax import compiled, jax_modules
-from polyseg_mol._operators import tendency
 
 # name -> (scene, expected stencil radius, sizes coupled)
 CASES = {
@@ -83,7 +82,7 @@ def test_pattern_contains_every_nonzero_of_the_exact_jacobian(name, case, random
     st = structure(model)
     pattern = st.pattern.toarray()
     assert pattern.dtype == bool and pattern.shape == (model.n_unknowns,) * 2
-    assert stencil_radius(model) == radius
+    assert model.radius == radius and model.couples_sizes == coupled
     seen = np.zeros_like(pattern)
     for k, phi in enumerate(_states(model, random_state, name)):
         J = _dense(jac_fn, phi)
@@ -179,11 +178,11 @@ def _smooth_state(model, rng, random_state, min_gap=1e-3):
 def test_coloured_jacobian_matches_finite_differences(case, random_state):
     """Van Albada is smooth for r > 0: central differences of the numpy RHS agree to ~1e-6."""
     model, _, _, _ = case(SMOOTH)
-    assert model.limiter == "vanalbada" and model.density is not None
+    assert model.segregation.limiter == "vanalbada" and model.density is not None
     rng = np.random.default_rng(11)
     cj = ColouredJacobian(model)
     shape = (model.nz, model.ns)
-    f = lambda y: tendency(model, y.reshape(shape), np).reshape(-1)  # noqa: E731
+    f = lambda y: model.tendency(y.reshape(shape), np).reshape(-1)  # noqa: E731
     for _ in range(2):
         y = _smooth_state(model, rng, random_state).reshape(-1)
         n = y.size
@@ -208,7 +207,7 @@ def separable(case):
     def get(name, phi):
         model, _, _, jac_fn = case(name)
         eye = jnp.eye(model.n_unknowns)
-        J_sep = np.asarray(compiled(model, "jvp_batch_separable")(phi.reshape(-1), eye))
+        J_sep = np.asarray(compiled(model, "jvp_batch_decoupled")(phi.reshape(-1), eye))
         return model, _dense(jac_fn, phi), J_sep
 
     return get

@@ -120,9 +120,10 @@ def test_second_order_point(name):
     assert psi1 == (0.0 if name == "upwind" else 1.0)
 
 
-def test_symmetry_of_symmetric_limiters(name):
-    if name not in SYMMETRIC:
-        pytest.skip(f"{name} is not symmetric (Koren is third order, one-sided)")
+@pytest.mark.parametrize("symmetric", sorted(SYMMETRIC))
+def test_symmetry_of_symmetric_limiters(symmetric):
+    """``psi(r) / r = psi(1 / r)`` for every limiter but Koren (third order, one-sided)."""
+    name = symmetric
     r = _LOGS
     lhs = np.asarray(LIMITERS[name](r, np)) / r
     rhs = np.asarray(LIMITERS[name](1.0 / r, np))

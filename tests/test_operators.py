@@ -10,13 +10,15 @@ face value must come from the upwind side of the velocity that multiplies it.
 from __future__ import annotations
 
 import zlib
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 import polyseg_mol as pm
 from polyseg_mol import LIMITERS, Model, Scene
-from polyseg_mol._operators import face_fluxes, reconstruct, tendency
+from polyseg_mol._operators import reconstruct
+from polyseg_mol._terms import Diffusion, Segregation
 
 # |sum_j w_j F_j| at a face, relative to the largest sum_j w_j |F_j| (floored at 1);
 # measured up to ~4e-16 on these states.
@@ -37,6 +39,17 @@ DENSITIES = {
 def _model(base, limiter="superbee", flux="consistent", dense=False, **kw):
     density = DENSITIES[base] if dense else None
     return Model.from_scene(Scene(nz=16, **BASES[base], density=density, limiter=limiter, flux=flux, **kw))
+
+
+def face_fluxes(model, phi, xp):
+    """The model's face fluxes by term: advective, diffusive, their total, and the velocity."""
+    seg, diff = model.term(Segregation), model.term(Diffusion)
+    zeros = np.zeros((model.nz - 1, model.ns))
+    advective = seg.flux(phi, xp) if seg else zeros
+    diffusive = diff.flux(phi, xp) if diff else zeros
+    velocity = seg.face_velocity(phi, xp) if seg else zeros
+    return SimpleNamespace(advective=advective, diffusive=diffusive, velocity=velocity,
+                           total=advective + diffusive)
 
 
 def _sbar_rhobar(model, phi):
@@ -100,7 +113,7 @@ def _reference_paper_flux(model, phi):
         z = (i + 1) / nz
         sbar, rhobar = 0.5 * (sb[i] + sb[i + 1]), 0.5 * (rb[i] + rb[i + 1])
         for j in range(ns):
-            v = model.C * np.sqrt(1 - z) / sbar * (s[j] / sbar - rho[j] / rhobar)
+            v = model.segregation.C * np.sqrt(1 - z) / sbar * (s[j] / sbar - rho[j] / rhobar)
             jump = ext[i + 2, j] - ext[i + 1, j]
             if v > 0:
                 val = ext[i + 1, j] + limited(ext[i + 1, j] - ext[i, j], jump)
@@ -122,7 +135,7 @@ def test_paper_flux_matches_reference_loops(base, dense, random_state):
 @pytest.mark.parametrize("flux", ["consistent", "paper"])
 @pytest.mark.parametrize("base", sorted(BASES))
 def test_face_velocity_positive_for_sizes_above_sbar(base, flux, random_state):
-    """w > 0 for s > sbar: large grains rise, fines sink (DESIGN.md section 3)."""
+    """w > 0 for s > sbar: large grains rise, fines sink."""
     model = _model(base, flux=flux)
     rng = np.random.default_rng(5)
     s = model.sizes.s
@@ -162,7 +175,7 @@ def test_velocity_sign_on_uniform_mixture(fig2_scene):
 
 def _upwind_mismatch(model, phi):
     ff = face_fluxes(model, phi, np)
-    minus, plus = reconstruct(phi, model.limiter_fn, np)
+    minus, plus = reconstruct(phi, model.segregation.limiter_fn, np)
     upwinded = ff.velocity * np.where(ff.velocity > 0, minus, plus)
     return np.abs(ff.advective - upwinded).max()
 
@@ -230,7 +243,7 @@ def test_walls_carry_no_flux(base, flux, random_state):
     """Per-class volume changes only through the walls, which carry none (eq. 4.2)."""
     model = _model(base, flux=flux, dense=True)
     phi = random_state(model, np.random.default_rng(8))
-    rate = tendency(model, phi, np)
+    rate = model.tendency(phi, np)
     assert np.abs(rate).max() > 1e-3
     np.testing.assert_allclose(rate.sum(axis=0) * model.grid.dz, 0.0, atol=1e-13)
     # Divergence form: the cell-0 rate is minus the first interior flux over dz.

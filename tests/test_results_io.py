@@ -12,7 +12,6 @@ from scipy.integrate import quad
 
 import polyseg_mol as pm
 from polyseg_mol import Scene
-from polyseg_mol._operators import face_fluxes
 
 RHEOLOGY = dict(theta=27.0, mu_c=0.32, k=0.7)
 
@@ -116,7 +115,7 @@ def test_segregation_time_matches_dense_output(seg_case):
     t_dense = _crossing(dense.t, crit, 0.01)
     # Largest explicit step on this run: dt = cfl / (max|v| / dz + 2 D / dz^2), cfl = 0.4.
     dz = 1.0 / scene.nz
-    vmax = max(np.abs(face_fluxes(dense.model, p, np).velocity).max() for p in dense.phi)
+    vmax = max(np.abs(dense.model.segregation.face_velocity(p, np)).max() for p in dense.phi)
     dt = 0.4 / (vmax / dz + 2.0 * scene.D / dz**2)
     print(f"segregation time fig4a: from scene {t_scene:.6g}, dense output {t_dense:.6g}, dt {dt:.3g}")
     assert 0.5 < t_scene < 5.0

@@ -5,7 +5,7 @@ Fig. 2 scene at ``rtol = 1e-8`` and must agree with ``tvd-ssprk3`` at
 ``cfl = 0.05`` (third order in time, a step ~0.005) to 1e-4 in ``phi``,
 conserve the mass of every size and the partition of unity, and find the same
 segregation time (paper section 4.3) on Fig. 2 and on the D = 0 bimixture of
-Fig. 4(a).  Methods not registered yet are skipped with the reason.
+Fig. 4(a).
 
 Runs are memoised per session -- failures too, so a failing solver costs one
 run however many tests read it.  Each run gets a step budget of
@@ -23,8 +23,7 @@ import pytest
 
 import polyseg_mol as pm
 from polyseg_mol._diagnostics import steady_criterion
-from polyseg_mol._integrators import METHODS, STAT_KEYS
-from polyseg_mol._operators import tendency
+from polyseg_mol._integrators import STAT_KEYS
 
 RTOL, ATOL = 1e-8, 1e-10
 STEP_BUDGET = 5000  # cvode needs ~1300 steps on Fig. 2 and ~2000 to the steady state of Fig. 4(a)
@@ -35,23 +34,8 @@ STEADY_TOL = 0.01  # the paper's threshold on int int |dphi/dt| dz ds
 T_STEADY_STIFF = 1e-3  # relative agreement of segregation times across the stiff methods
 T_STEADY_TVD = 1e-2  # ... and with the explicit reference
 
-EXPLICIT = {"diffrax-tsit5"}
-CANDIDATES = ["cvode", "cvode-sparse", "cvode-gmres", "scipy-bdf", "scipy-radau", "scipy-lsoda", "ida",
-              "diffrax-kvaerno5", "diffrax-kencarp4"]
-CANDIDATES += sorted(m for m in METHODS if m.startswith("diffrax-") and m not in EXPLICIT
-                     and m not in CANDIDATES)
-
-
-def _method_param(method):
-    """``method`` as a parameter, skipped while it is not registered."""
-    marks = []
-    if method not in METHODS:
-        marks.append(pytest.mark.skip(reason=f"method {method!r} is not registered in "
-                                             "polyseg_mol.METHODS yet"))
-    return pytest.param(method, marks=marks, id=method)
-
-
-STIFF = [_method_param(m) for m in CANDIDATES]
+STIFF = ["cvode", "cvode-sparse", "cvode-gmres", "scipy-bdf", "scipy-radau", "scipy-lsoda", "ida",
+         "diffrax-kvaerno5", "diffrax-kencarp4"]
 
 
 def _preconditioner_error(model, gamma=0.3, seed=5):
@@ -64,9 +48,9 @@ def _preconditioner_error(model, gamma=0.3, seed=5):
     must reproduce.  Returns the two largest discrepancies relative to
     ``max |r|``.
     """
-    from polyseg_mol._integrators._cvode import SeparablePreconditioner
     from polyseg_mol._jacobian import ColouredJacobian
     from polyseg_mol._mixture import initial_phi
+    from polyseg_mol._preconditioner import SeparablePreconditioner
 
     rng = np.random.default_rng(seed)
     pre = SeparablePreconditioner(model)
@@ -85,10 +69,7 @@ def _preconditioner_error(model, gamma=0.3, seed=5):
 
 
 def _tolerances(method):
-    opts = {"rtol": RTOL, "atol": ATOL}
-    if "max_steps" in METHODS[method].defaults:
-        opts["max_steps"] = STEP_BUDGET
-    return opts
+    return {"rtol": RTOL, "atol": ATOL, "max_steps": STEP_BUDGET}
 
 
 @pytest.fixture(scope="session")
@@ -259,18 +240,18 @@ def test_segregation_time_agrees(scene_name, method, outcome, scenes):
     assert abs(t - t_ref) <= T_STEADY_TVD * t_ref
 
 
-# One method per event code path: _stepping.drive (cvode; ida shares it), the scipy adapter,
-# diffrax's Event, and the explicit TVD loop.  The methods' default tolerances (and cfl) suffice
-# here -- the timing itself is checked above -- which keeps these runs cheap.
-EVENT_METHODS = [_method_param(m) for m in ("cvode", "scipy-bdf", "diffrax-kvaerno5")]
-EVENT_METHODS.append(pytest.param("tvd-ssprk3", id="tvd-ssprk3"))
+# One method per steady-stop code path: the loop's crossing located on a SUNDIALS dense output
+# (cvode; ida shares it) and on scipy's (scipy-bdf), diffrax's Event, and the TVD linear
+# crossing.  The methods' default tolerances (and cfl) suffice here -- the timing itself is
+# checked above -- which keeps these runs cheap.
+EVENT_METHODS = ["cvode", "scipy-bdf", "diffrax-kvaerno5", "tvd-ssprk3"]
 
 
 @pytest.mark.parametrize("method", EVENT_METHODS)
 def test_steady_event_ends_the_run(method, outcome, bi_scene):
     """Stopped by the event: outputs up to t_steady, then the state at t_steady itself."""
     explicit = method == REFERENCE[0]
-    budget = {} if explicit or "max_steps" not in METHODS[method].defaults else {"max_steps": STEP_BUDGET}
+    budget = {} if explicit else {"max_steps": STEP_BUDGET}
     r = outcome("steady", bi_scene, method, **budget)
     t_seg = outcome("segregation_time", bi_scene, "cvode", **_tolerances("cvode"))
     outputs = bi_scene.output_times
@@ -280,37 +261,33 @@ def test_steady_event_ends_the_run(method, outcome, bi_scene):
     np.testing.assert_array_equal(r.t[:-1], outputs[outputs < r.t_steady])
     assert r.phi.shape == (r.t.size, r.model.nz, r.model.ns)
     # the last state is the one at the crossing: the criterion there is the threshold
-    crit = steady_criterion(r.model, tendency(r.model, r.phi[-1], np))
+    crit = steady_criterion(r.model, r.model.tendency(r.phi[-1], np))
     assert crit == pytest.approx(STEADY_TOL, rel=1e-3)
-    assert steady_criterion(r.model, tendency(r.model, r.phi[-2], np)) > STEADY_TOL
+    assert steady_criterion(r.model, r.model.tendency(r.phi[-2], np)) > STEADY_TOL
     assert r.t_steady == pytest.approx(t_seg, rel=T_STEADY_TVD if explicit else T_STEADY_STIFF)
     mass = r.model.mass(r.phi)
     assert np.max(np.abs(mass - mass[0])) <= CONSERVATION_TOL
 
 
-JAX_METHODS = [_method_param(m) for m in ("cvode", "cvode-sparse", "cvode-gmres")]
-JAX_METHODS.append(pytest.param("ida", id="ida", marks=(
-    [pytest.mark.skip(reason="method 'ida' is not registered in polyseg_mol.METHODS yet")]
-    if "ida" not in METHODS else [])))
+JAX_METHODS = ["cvode", "cvode-sparse", "cvode-gmres", "ida"]
 
 
 @pytest.mark.parametrize("method", JAX_METHODS)
 def test_second_run_of_a_model_compiles_nothing(method, outcome, fig2_scene):
-    """Compiled functions are shared per model: a later run on it spends no time compiling."""
-    if method == "cvode-gmres":
-        first = _gmres_short_run(outcome, fig2_scene)
-    else:
-        first = _fig2(outcome, fig2_scene, method)
-    assert first.stats["compile_time"] >= 0
+    """Compiled functions belong to the model, which equal scenes share: a later run builds nothing."""
+    first = _gmres_short_run(outcome, fig2_scene) if method == "cvode-gmres" else _fig2(outcome, fig2_scene, method)
+    builds = first.model.programs.builds
     tiny = fig2_scene.replace(t_end=0.05, outputs=[0.0, 0.05])
     again = pm.solve(tiny, method, rtol=RTOL, atol=ATOL)
-    assert again.stats["compile_time"] < 0.5, f"compile_time {again.stats['compile_time']:.3g} s"
+    assert again.model is first.model
+    assert again.stats["compile_time"] == 0.0
+    assert first.model.programs.builds == builds
 
 
 # -- failures and options ------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("method", [_method_param(m) for m in ("cvode", "scipy-bdf")])
+@pytest.mark.parametrize("method", ["cvode", "scipy-bdf"])
 def test_too_few_steps_fails_loudly(method, fig2_scene):
     with pytest.raises(pm.SolverError) as info:
         pm.solve(fig2_scene, method, rtol=RTOL, atol=ATOL, max_steps=3)

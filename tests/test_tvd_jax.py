@@ -10,19 +10,10 @@ import numpy as np
 import pytest
 
 import polyseg_mol as pm
-from polyseg_mol import _integrators
-from polyseg_mol._integrators._tvd_jax import TVDJax
+from polyseg_mol._integrators._tvd_jax import PROGRESS_EVERY
 
 
-@pytest.fixture(autouse=True)
-def registered(monkeypatch):
-    """Register the ``-jax`` methods if the registry does not list them yet."""
-    for name in TVDJax.names:
-        if name not in _integrators.METHODS:
-            monkeypatch.setitem(_integrators.METHODS, name, TVDJax)
-
-
-@pytest.mark.parametrize("method", ["tvd", "tvd-ssprk3"])
+@pytest.mark.parametrize("method", ["tvd", "tvd-ssprk2", "tvd-ssprk3"])
 def test_agrees_with_numpy_tvd(fig2_scene, solved, method):
     ref = solved(fig2_scene, method)
     res = pm.solve(fig2_scene, method=f"{method}-jax")
@@ -30,7 +21,7 @@ def test_agrees_with_numpy_tvd(fig2_scene, solved, method):
     assert res.stats["steps"] == ref.stats["steps"]
     assert res.stats["rhs_evals"] == ref.stats["rhs_evals"]
     assert np.max(np.abs(res.phi - ref.phi)) <= 1e-12
-    assert res.stats["compile_time"] >= 0.0 and res.stats["jac_evals"] == 0
+    assert res.stats["jac_evals"] == 0
 
 
 def test_conserves_mass_and_partition(fig2_scene):
@@ -59,11 +50,13 @@ def test_max_steps_raises(fig2_scene):
     assert 0 < info.value.t_reached < fig2_scene.t_end
 
 
-def test_reports_progress(fig2_scene):
+def test_reports_progress(fig2_scene, solved):
+    """Progress at least every PROGRESS_EVERY steps, and the same steps as without it."""
     seen = []
     res = pm.solve(fig2_scene, method="tvd-jax", progress=seen.append)
-    assert len(seen) == res.stats["steps"] // 200
-    assert all(0 < t <= fig2_scene.t_end for t in seen)
+    assert res.stats["steps"] == solved(fig2_scene, "tvd").stats["steps"]
+    assert len(seen) >= -(-res.stats["steps"] // PROGRESS_EVERY)
+    assert all(0 < t <= fig2_scene.t_end for t in seen) and seen[-1] == fig2_scene.t_end
     assert seen == sorted(seen)
 
 

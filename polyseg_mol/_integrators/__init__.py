@@ -1,11 +1,13 @@
 """Integrators behind one registry of method names (:data:`METHODS`, read-only).
 
-Each module defines one family; importing it registers its methods.
+Each module defines one family; importing it registers its methods, in this order.
 """
 
 from __future__ import annotations
 
-from . import _cvode, _diffrax, _ida, _scipy, _tvd, _tvd_jax  # noqa: F401 -- registers the methods
+# isort: off
+from . import _tvd, _tvd_jax, _cvode, _ida, _scipy, _diffrax  # noqa: F401 -- registers the methods
+# isort: on
 from ._base import METHODS, Integrator, get_integrator
 from ._loop import STAT_KEYS, RawSolution
 

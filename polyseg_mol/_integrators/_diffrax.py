@@ -19,6 +19,7 @@ run through host callbacks (:mod:`polyseg_mol._host`).  Timings are in
 
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import ClassVar
 
 import numpy as np
@@ -30,6 +31,12 @@ from ._loop import StepFailure
 from ._options import Choice, Flag, max_steps, tolerances
 
 DENSE_MAX = 3000  # unknowns above which a dense Jacobian is refused
+MIN_OUTPUT_SLOTS = 64  # output times are padded to a power of two at least this, so runs share programs
+
+
+def output_slots(n: int) -> int:
+    """Output slots of the compiled program for ``n`` output times."""
+    return max(MIN_OUTPUT_SLOTS, 1 << (n - 1).bit_length())
 
 
 class DiffraxIntegrator(Integrator):
@@ -72,10 +79,12 @@ class DiffraxIntegrator(Integrator):
 
         s = self.settings
         self._program_module = program
-        key = ("diffrax", self.scheme, t_eval.size, steady_tol is not None, run.progress is not None,
+        slots = output_slots(t_eval.size)
+        key = ("diffrax", self.scheme, slots, steady_tol is not None, run.progress is not None,
                s["max_steps"], s["linear_solver"], s["count_evals"])
         self._program = run.program(key, lambda: program.build(self.model, self.scheme, *key[2:]))
-        self.t_end, self.t_eval, self.steady_tol = t_end, t_eval, steady_tol
+        self.t_end, self.steady_tol = t_end, steady_tol
+        self.t_eval = np.concatenate([t_eval, np.full(slots - t_eval.size, t_end)])  # padding: repeats of t_end
         self.y = y0
         self.event = False
         self._saved = {}
@@ -84,7 +93,7 @@ class DiffraxIntegrator(Integrator):
         jax, jnp = jax_modules()
         s, stats = self.settings, self.run.stats
         self.counts = {}
-        with _host.registered(self) as token:
+        with _host.registered(SimpleNamespace(progress=self.run.progress, counts=self.counts)) as token:
             ts, ys, result, st = self._program(
                 jnp.asarray(self.y), jnp.asarray(self.t_eval), jnp.float64(self.t_end), jnp.float64(s["rtol"]),
                 jnp.float64(s["atol"]), jnp.float64(self.steady_tol or 0.0), jnp.int64(token))
@@ -102,7 +111,7 @@ class DiffraxIntegrator(Integrator):
             reason, suggestion = self._program_module.suggestion(result)
             raise StepFailure(reason, suggestion, t=self.t, steps=accepted)
         self.y = ys[k - 1]
-        self._saved = dict(zip(ts[: k - 1].tolist(), ys[: k - 1], strict=True))
+        self._saved = dict(zip(ts[: k - 1].tolist(), ys[: k - 1], strict=True))  # padding collapses
         return accepted
 
     def _count(self, attempted):

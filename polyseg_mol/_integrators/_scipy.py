@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-
 from .._jacobian import half_bandwidth, structure
 from ._base import Integrator
 from ._loop import StepFailure

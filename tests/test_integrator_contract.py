@@ -1,0 +1,181 @@
+"""The integrator contract: registry, declared options, the one loop's outputs, statistics,
+per-run state, and clear errors for bad input (before any work)."""
+
+from __future__ import annotations
+
+import math
+import threading
+import warnings
+
+import numpy as np
+import pytest
+
+import polyseg_mol as pm
+from polyseg_mol._integrators import STAT_KEYS
+from polyseg_mol._integrators._scipy import ScipyBDF
+from polyseg_mol._model import model_and_initial_state
+
+# Every method the package ships; dropping one from the registry fails here.
+SHIPPED = {
+    "tvd", "tvd-ssprk2", "tvd-ssprk3", "tvd-jax", "tvd-ssprk2-jax", "tvd-ssprk3-jax",
+    "cvode", "cvode-sparse", "cvode-gmres", "ida",
+    "diffrax-kvaerno5", "diffrax-kencarp4", "diffrax-tsit5",
+    "scipy-bdf", "scipy-radau", "scipy-lsoda",
+}
+EXPLICIT = {"tvd", "tvd-ssprk2", "tvd-ssprk3", "tvd-jax", "tvd-ssprk2-jax", "tvd-ssprk3-jax"}
+SMALL = dict(sizes=[0.5, 1.0], C=1.0, D=0.01, nz=10, t_end=0.5, outputs=[0.0, 0.25, 0.5])
+
+
+def test_registry_is_exactly_the_shipped_methods():
+    assert set(pm.METHODS) == SHIPPED
+    for name, cls in pm.METHODS.items():
+        assert cls.name == name and cls.description
+        assert cls.adaptive == (name not in EXPLICIT)
+        assert {"max_steps"} <= set(cls.defaults())
+        assert ({"rtol", "atol"} <= set(cls.defaults())) == cls.adaptive
+
+
+def test_registry_is_read_only():
+    with pytest.raises(TypeError):
+        pm.METHODS["mine"] = ScipyBDF
+    with pytest.raises(TypeError):
+        del pm.METHODS["tvd"]
+
+
+def test_a_method_name_registers_once():
+    with pytest.raises(ValueError, match="registered twice"):
+        type("Again", (ScipyBDF,), {"name": "scipy-bdf"})
+
+
+@pytest.mark.parametrize(("method", "options", "pattern"), [
+    ("ida", {"max_steps": "many"}, r"option 'max_steps' of method 'ida': must be an integer >= 1, got 'many'"),
+    ("scipy-bdf", {"max_steps": -5}, r"option 'max_steps' of method 'scipy-bdf': must be an integer >= 1"),
+    ("tvd", {"cfl": float("nan")}, r"option 'cfl' of method 'tvd': must be a number in \(0, 1\]"),
+    ("tvd", {"max_steps": True}, r"option 'max_steps'"),
+    ("cvode", {"lmm": "RK"}, r"option 'lmm' of method 'cvode': must be one of 'BDF', 'Adams'"),
+    ("cvode-gmres", {"krylov_dim": 0}, r"option 'krylov_dim'"),
+    ("cvode", {"krylov_dim": 5}, r"option 'krylov_dim' is not understood by method 'cvode'"),
+    ("diffrax-tsit5", {"count_evals": 1}, r"option 'count_evals' of method 'diffrax-tsit5': must be True or False"),
+    ("scipy-radau", {"rtol": 2.0}, r"option 'rtol' of method 'scipy-radau': must be a number in \(0, 1\)"),
+])
+def test_bad_options_are_value_errors_before_any_work(method, options, pattern, monkeypatch):
+    cls = pm.METHODS[method]
+    monkeypatch.setattr(cls, "start", lambda *a, **k: pytest.fail("work started"))
+    with pytest.raises(ValueError, match=pattern):
+        pm.solve(pm.Scene(**SMALL), method, **options)
+
+
+@pytest.mark.parametrize("scene", [dict(sizes=[0.7]), dict(sizes=[0.5, 1.0], C=0.0)], ids=["one-class", "C0"])
+def test_ida_says_up_front_that_it_needs_a_segregation_term(scene, monkeypatch):
+    monkeypatch.setattr(pm.METHODS["ida"], "start", lambda *a, **k: pytest.fail("work started"))
+    with pytest.raises(ValueError, match="method 'ida' cannot solve this model: .*segregation"):
+        pm.solve(pm.Scene(nz=8, D=0.01, t_end=0.1, **scene), "ida")
+
+
+def test_the_run_ends_at_the_last_requested_output(solved):
+    scene = pm.Scene.builtin("paper-fig2")
+    short = pm.solve(scene, "tvd", t_eval=[0.0, 2.0])
+    until_two = solved(scene.replace(t_end=2.0, outputs=[0.0, 2.0]), "tvd")
+    assert short.stats["steps"] == until_two.stats["steps"] < 100
+    np.testing.assert_array_equal(short.phi, until_two.phi)
+    adaptive = pm.solve(scene, "scipy-bdf", t_eval=[0.0, 2.0])
+    assert adaptive.t[-1] == 2.0 and adaptive.stats["steps"] < 100
+
+
+@pytest.mark.parametrize("scene", [None, {"nz": 10}, "paper-fig2"], ids=["None", "dict", "str"])
+def test_solve_needs_a_scene(scene):
+    with pytest.raises(pm.SceneError, match=r"^scene: expected a polyseg_mol.Scene"):
+        pm.solve(scene)
+    with pytest.raises(pm.SceneError, match=r"^scene: expected a polyseg_mol.Scene"):
+        pm.segregation_time(scene)
+
+
+@pytest.mark.parametrize("tol", [-1.0, 0.0, math.nan, math.inf, "0.01", True])
+def test_segregation_time_rejects_bad_tolerances(tol, solved):
+    result = solved(pm.Scene(**SMALL))
+    with pytest.raises(ValueError, match=r"^tol: must be a positive finite number"):
+        pm.segregation_time(result, tol=tol)
+    with pytest.raises(ValueError, match=r"^tol: must be a positive finite number"):
+        pm.segregation_time(pm.Scene(**SMALL), tol=tol)
+
+
+@pytest.mark.parametrize("t_eval", [[[0.0, 0.25]], np.zeros((2, 2)), "soon", [0.0, math.nan]])
+def test_bad_t_eval_is_rejected_not_flattened(t_eval):
+    with pytest.raises(pm.SceneError, match=r"^t_eval: "):
+        pm.solve(pm.Scene(**SMALL), t_eval=t_eval)
+
+
+def test_progress_must_be_callable():
+    with pytest.raises(ValueError, match="progress"):
+        pm.solve(pm.Scene(**SMALL), progress="yes")
+
+
+class _CountingBDF(ScipyBDF):
+    """scipy-bdf with every RHS call counted independently of the loop (not registered: no name)."""
+
+    calls = 0
+
+    def rhs(self, y):
+        type(self).calls += 1
+        return super().rhs(y)
+
+
+@pytest.mark.parametrize("steady_tol", [None, 0.05])
+def test_scipy_counts_every_rhs_evaluation_exactly(steady_tol):
+    scene = pm.Scene(**{**SMALL, "D": 0.0, "t_end": 5.0, "outputs": [0.0, 5.0]})
+    model, phi0 = model_and_initial_state(scene)
+    _CountingBDF.calls = 0
+    raw = _CountingBDF(model).integrate(phi0, scene.output_times, scene.t_end, steady_tol=steady_tol)
+    assert (raw.t_steady is not None) == (steady_tol is not None)
+    assert raw.stats["rhs_evals"] == _CountingBDF.calls > raw.stats["steps"]
+    assert "rhs_evals" not in pm.METHODS  # the subclass did not register
+    assert set(raw.stats) == set(STAT_KEYS)
+
+
+def test_wall_time_excludes_compilation():
+    """A fresh model's first cvode-gmres run compiles; the time is reported apart from wall_time."""
+    scene = pm.Scene(**{**SMALL, "nz": 13})  # a model no other test builds
+    first = pm.solve(scene, "cvode-gmres")
+    second = pm.solve(scene, "cvode-gmres")
+    assert first.stats["compile_time"] > 0.0 and second.stats["compile_time"] == 0.0
+    assert first.stats["steps"] == second.stats["steps"]
+    # the compile-free wall times of identical runs are of one magnitude; the first is not
+    # inflated by the compilation, which took longer than the whole second run
+    assert first.stats["compile_time"] > second.stats["wall_time"]
+    assert first.stats["wall_time"] < first.stats["compile_time"]
+
+
+@pytest.mark.parametrize("method", ["cvode-sparse", "ida"])
+def test_no_misleading_sparse_jacobian_warning(method):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        r = pm.solve(pm.Scene(**SMALL), method)
+    assert r.stats["jac_evals"] > 0  # the exact Jacobian was used
+    assert not [w for w in caught if "Jacobian" in str(w.message)], [str(w.message) for w in caught]
+
+
+@pytest.mark.parametrize("methods", [("tvd", "scipy-bdf"), ("tvd-jax", "diffrax-tsit5")], ids=["numpy", "compiled"])
+def test_concurrent_runs_keep_their_own_progress(methods, solved):
+    """Two different solves in two threads: each result and each progress callback is its own."""
+    scenes = (pm.Scene.builtin("paper-fig2").replace(t_end=3.0, outputs=[0.0, 1.0, 3.0]),
+              pm.Scene.builtin("fig4a").replace(t_end=2.0, outputs=[0.0, 2.0]))
+    expected = [solved(s, m) for s, m in zip(scenes, methods, strict=True)]
+    seen = ([], [])
+    results = [None, None]
+    barrier = threading.Barrier(2)
+
+    def work(k):
+        barrier.wait()
+        results[k] = pm.solve(scenes[k], methods[k], progress=seen[k].append)
+
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(2)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    for k in range(2):
+        np.testing.assert_allclose(results[k].phi, expected[k].phi, rtol=0, atol=1e-13)
+        assert results[k].stats["steps"] == expected[k].stats["steps"]
+        assert seen[k] and seen[k][-1] == scenes[k].t_end
+        assert max(seen[k]) <= scenes[k].t_end  # no time of the other run (t_end 3 vs 2)
+    assert any(t > scenes[1].t_end for t in seen[0])
