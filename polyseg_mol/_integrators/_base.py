@@ -47,6 +47,13 @@ def get_integrator(method) -> type[Integrator]:
         raise ValueError(f"method: unknown method {method!r}; choose one of {', '.join(METHODS)}") from None
 
 
+def define(base, name, description, **attributes) -> type[Integrator]:
+    """The registered subclass of ``base`` serving method ``name`` (e.g. ``tvd-ssprk3`` -> ``TvdSsprk3``)."""
+    class_name = "".join(part.capitalize() for part in name.split("-"))
+    return type(class_name, (base,), {"__module__": base.__module__, "__qualname__": class_name,
+                                      "name": name, "description": description, **attributes})
+
+
 class Integrator(abc.ABC):
     """Base class of the integrators: one instance integrates one run."""
 

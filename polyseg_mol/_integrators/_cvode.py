@@ -7,6 +7,7 @@ from typing import ClassVar
 import numpy as np
 
 from .._jax import compiled
+from ._base import define
 from ._cvode_linear import BandDQ, LinearSolver, PreconditionedGMRES, SparseExact
 from ._options import Choice, Integer, max_steps, tolerances
 from ._sundials import SundialsIntegrator, build_quietly
@@ -53,21 +54,10 @@ class CVODE(SundialsIntegrator):
             stats["linear_solves"] = None  # not exposed for direct solvers
 
 
-class CVODEBand(CVODE):
-    name = "cvode"
-    description = "SUNDIALS CVODE BDF, banded difference-quotient Jacobian"
-    linear_solver = BandDQ()
-
-
-class CVODESparse(CVODE):
-    name = "cvode-sparse"
-    description = "SUNDIALS CVODE BDF, exact coloured-AD Jacobian, sparse LU (SuperLU_MT)"
-    linear_solver = SparseExact()
-
-
-class CVODEGMRES(CVODE):
-    name = "cvode-gmres"
-    description = ("SUNDIALS CVODE BDF, GMRES with JAX Jacobian-vector products and a per-size "
-                   "banded preconditioner")
-    linear_solver = PreconditionedGMRES()
-    options = (*CVODE.options, Integer("krylov_dim", 10, "GMRES basis size", minimum=1))
+CVODEBand = define(CVODE, "cvode", "SUNDIALS CVODE BDF, banded difference-quotient Jacobian",
+                   linear_solver=BandDQ())
+CVODESparse = define(CVODE, "cvode-sparse", "SUNDIALS CVODE BDF, exact coloured-AD Jacobian, sparse LU "
+                     "(SuperLU_MT)", linear_solver=SparseExact())
+CVODEGMRES = define(CVODE, "cvode-gmres", "SUNDIALS CVODE BDF, GMRES with JAX Jacobian-vector products and "
+                    "a per-size banded preconditioner", linear_solver=PreconditionedGMRES(),
+                    options=(*CVODE.options, Integer("krylov_dim", 10, "GMRES basis size", minimum=1)))

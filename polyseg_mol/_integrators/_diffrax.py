@@ -26,7 +26,7 @@ import numpy as np
 
 from .. import _host
 from .._jax import jax_modules
-from ._base import Integrator
+from ._base import Integrator, define
 from ._loop import StepFailure
 from ._options import Choice, Flag, max_steps, tolerances
 
@@ -139,19 +139,9 @@ class DiffraxIntegrator(Integrator):
         return self.y if t == self.t else self._saved[t]
 
 
-class DiffraxKvaerno5(DiffraxIntegrator):
-    name = "diffrax-kvaerno5"
-    description = "diffrax Kvaerno5 ESDIRK (JAX), block-tridiagonal Newton solve from coloured JVPs"
-    scheme = "implicit"
-
-
-class DiffraxKenCarp4(DiffraxIntegrator):
-    name = "diffrax-kencarp4"
-    description = "diffrax KenCarp4 IMEX (JAX): advection explicit, diffusion implicit (per-size tridiagonal)"
-    scheme = "imex"
-
-
-class DiffraxTsit5(DiffraxIntegrator):
-    name = "diffrax-tsit5"
-    description = "diffrax Tsit5 explicit Runge-Kutta (JAX), adaptive"
-    scheme = "explicit"
+DiffraxKvaerno5 = define(DiffraxIntegrator, "diffrax-kvaerno5", "diffrax Kvaerno5 ESDIRK (JAX), "
+                         "block-tridiagonal Newton solve from coloured JVPs", scheme="implicit")
+DiffraxKenCarp4 = define(DiffraxIntegrator, "diffrax-kencarp4", "diffrax KenCarp4 IMEX (JAX): advection "
+                         "explicit, diffusion implicit (per-size tridiagonal)", scheme="imex")
+DiffraxTsit5 = define(DiffraxIntegrator, "diffrax-tsit5", "diffrax Tsit5 explicit Runge-Kutta (JAX), adaptive",
+                      scheme="explicit")

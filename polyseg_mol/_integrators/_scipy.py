@@ -12,7 +12,7 @@ from __future__ import annotations
 from typing import ClassVar
 
 from .._jacobian import half_bandwidth, structure
-from ._base import Integrator
+from ._base import Integrator, define
 from ._loop import StepFailure
 from ._options import max_steps, tolerances
 
@@ -29,10 +29,14 @@ class ScipyIntegrator(Integrator):
     """
 
     solver_class: ClassVar[str]
+    banded: ClassVar[bool] = False  # pass the bandwidths instead of the sparsity pattern
     adaptive = True
     options = (*tolerances(), max_steps(1_000_000))
 
     def jacobian_structure(self) -> dict:
+        if self.banded:
+            band = half_bandwidth(self.model)
+            return {"lband": band, "uband": band}
         return {"jac_sparsity": structure(self.model).pattern}
 
     def start(self, y0, t_eval, t_end, steady_tol, run):
@@ -65,26 +69,9 @@ class ScipyIntegrator(Integrator):
         return self._dense(t)
 
 
-class ScipyBDF(ScipyIntegrator):
-    name = "scipy-bdf"
-    description = "scipy solve_ivp BDF with the Jacobian sparsity pattern (finite differences)"
-    solver_class = "BDF"
-
-
-class ScipyRadau(ScipyIntegrator):
-    name = "scipy-radau"
-    description = "scipy solve_ivp Radau IIA with the Jacobian sparsity pattern (finite differences)"
-    solver_class = "Radau"
-
-
-class ScipyLSODA(ScipyIntegrator):
-    name = "scipy-lsoda"
-    description = "scipy solve_ivp LSODA with the Jacobian bandwidths"
-    solver_class = "LSODA"
-
-    def jacobian_structure(self) -> dict:
-        band = half_bandwidth(self.model)
-        return {"lband": band, "uband": band}
-
-
-__all__ = ["ScipyBDF", "ScipyLSODA", "ScipyRadau"]
+ScipyBDF = define(ScipyIntegrator, "scipy-bdf", "scipy solve_ivp BDF with the Jacobian sparsity pattern "
+                  "(finite differences)", solver_class="BDF")
+ScipyRadau = define(ScipyIntegrator, "scipy-radau", "scipy solve_ivp Radau IIA with the Jacobian sparsity "
+                    "pattern (finite differences)", solver_class="Radau")
+ScipyLSODA = define(ScipyIntegrator, "scipy-lsoda", "scipy solve_ivp LSODA with the Jacobian bandwidths",
+                    solver_class="LSODA", banded=True)

@@ -21,7 +21,7 @@ from typing import ClassVar
 import numpy as np
 
 from .._diagnostics import crossing_time, steady_criterion
-from ._base import Integrator
+from ._base import Integrator, define
 from ._options import Real, max_steps
 
 # Shu-Osher form: stage k is a * phi_n + b * (u + dt L(u)) with u the last stage.
@@ -96,19 +96,10 @@ class ExplicitTVD(Integrator):
         return (self.prev_phi + theta * (self.phi - self.prev_phi)).reshape(-1)
 
 
-class TVDEuler(ExplicitTVD):
-    name = "tvd"
-    description = "explicit forward Euler on the limited flux (the paper's scheme, eq. 4.1)"
-    stages = EULER
-
-
-class TVDSSPRK2(ExplicitTVD):
-    name = "tvd-ssprk2"
-    description = "explicit SSPRK(2,2), TVD at the same step bound"
-    stages = SSPRK2
-
-
-class TVDSSPRK3(ExplicitTVD):
-    name = "tvd-ssprk3"
-    description = "explicit SSPRK(3,3), TVD at the same step bound"
-    stages = SSPRK3
+#: name -> (Shu-Osher stages, description)
+SCHEMES = {
+    "tvd": (EULER, "explicit forward Euler on the limited flux (the paper's scheme, eq. 4.1)"),
+    "tvd-ssprk2": (SSPRK2, "explicit SSPRK(2,2), TVD at the same step bound"),
+    "tvd-ssprk3": (SSPRK3, "explicit SSPRK(3,3), TVD at the same step bound"),
+}
+CLASSES = [define(ExplicitTVD, name, description, stages=stages) for name, (stages, description) in SCHEMES.items()]

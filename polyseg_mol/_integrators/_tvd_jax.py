@@ -23,7 +23,8 @@ import numpy as np
 
 from .._diagnostics import steady_criterion
 from .._jax import jax_modules
-from ._tvd import EULER, SSPRK2, SSPRK3, ExplicitTVD
+from ._base import define
+from ._tvd import SCHEMES, ExplicitTVD
 
 PROGRESS_EVERY = 200  # steps between progress reports
 
@@ -115,19 +116,5 @@ class CompiledTVD(ExplicitTVD):
         return steps
 
 
-class TVDEulerJax(CompiledTVD):
-    name = "tvd-jax"
-    description = "the paper's forward-Euler TVD scheme with the time loop compiled by JAX"
-    stages = EULER
-
-
-class TVDSSPRK2Jax(CompiledTVD):
-    name = "tvd-ssprk2-jax"
-    description = "SSPRK(2,2) TVD with the time loop compiled by JAX"
-    stages = SSPRK2
-
-
-class TVDSSPRK3Jax(CompiledTVD):
-    name = "tvd-ssprk3-jax"
-    description = "SSPRK(3,3) TVD with the time loop compiled by JAX"
-    stages = SSPRK3
+CLASSES = [define(CompiledTVD, f"{name}-jax", f"{description}; time loop compiled by JAX", stages=stages)
+           for name, (stages, description) in SCHEMES.items()]
