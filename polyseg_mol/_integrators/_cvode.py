@@ -37,6 +37,7 @@ class CVODE(SundialsIntegrator):
         import sksundae as sun
 
         self.t_end = t_end
+        run.jax()
         self._f = compiled(self.model)
         run.warm("rhs", self._f, y0)
         stats = run.stats

@@ -75,7 +75,9 @@ class DiffraxIntegrator(Integrator):
         return None
 
     def start(self, y0, t_eval, t_end, steady_tol, run):
-        from . import _diffrax_program as program
+        run.jax()
+        with run.compiling():  # imports diffrax, lineax, equinox
+            from . import _diffrax_program as program
 
         s = self.settings
         self._program_module = program

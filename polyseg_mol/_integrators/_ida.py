@@ -42,6 +42,7 @@ class IDA(SundialsIntegrator):
 
         self.t_end = t_end
         stats = run.stats
+        run.jax()
         dae = dae_form(self.model)
         yy0, yp0 = dae.initial_state(y0.reshape(self.shape))
         run.warm("dae-residual", dae.residual_jit, yy0, yp0)

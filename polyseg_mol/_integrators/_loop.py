@@ -10,8 +10,9 @@ reports progress, and turns every failure into a
 :class:`~polyseg_mol.SolverError` carrying the statistics.
 
 Statistics (:data:`STAT_KEYS`): counts are exact or ``None`` where the
-method does not expose them; ``wall_time`` excludes the compilation that
-``compile_time`` reports.
+method does not expose them; ``wall_time`` excludes what ``compile_time``
+reports: importing JAX the first time, compiling, and the first call of a
+jitted function.
 """
 
 from __future__ import annotations
@@ -68,6 +69,13 @@ class Run:
         self.stats["rhs_evals"] += 1
         return self._stepper.rhs(y)
 
+    def jax(self):
+        """``(jax, jax.numpy)``; importing them the first time counts as ``compile_time``."""
+        from .._jax import jax_modules
+
+        with self.compiling():
+            return jax_modules()
+
     def program(self, key, build):
         """The model's cached program ``key``; its build on first use counts as ``compile_time``."""
         cache = self._stepper.model.programs
@@ -79,8 +87,7 @@ class Run:
     def warm(self, key, fn, *args):
         """Call the jitted ``fn`` once to compile it, the first time the model uses ``key``."""
         if self._stepper.model.programs.first_use(key):
-            import jax
-
+            jax, _ = self.jax()
             with self.compiling():
                 jax.block_until_ready(fn(*args))
 

@@ -84,7 +84,7 @@ class CompiledTVD(ExplicitTVD):
     """
 
     def start(self, y0, t_eval, t_end, steady_tol, run):
-        jax, jnp = jax_modules()
+        jax, jnp = run.jax()
         self.steady = steady_tol is not None
         self.tol = -math.inf if steady_tol is None else float(steady_tol)
         key = ("tvd-jax", self.stages, self.steady)
