@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 import warnings
 
 import numpy as np
@@ -133,16 +134,16 @@ def test_scipy_counts_every_rhs_evaluation_exactly(steady_tol):
 
 
 def test_wall_time_excludes_compilation():
-    """A fresh model's first cvode-gmres run compiles; the time is reported apart from wall_time."""
+    """A fresh model's first cvode-gmres run compiles; that time is reported apart from wall_time."""
     scene = pm.Scene(**{**SMALL, "nz": 13})  # a model no other test builds
+    start = time.perf_counter()
     first = pm.solve(scene, "cvode-gmres")
+    elapsed = time.perf_counter() - start
     second = pm.solve(scene, "cvode-gmres")
     assert first.stats["compile_time"] > 0.0 and second.stats["compile_time"] == 0.0
     assert first.stats["steps"] == second.stats["steps"]
-    # the compile-free wall times of identical runs are of one magnitude; the first is not
-    # inflated by the compilation, which took longer than the whole second run
-    assert first.stats["compile_time"] > second.stats["wall_time"]
-    assert first.stats["wall_time"] < first.stats["compile_time"]
+    # disjoint: had wall_time included the compilation, the two would add up to more than elapsed
+    assert first.stats["wall_time"] + first.stats["compile_time"] <= elapsed
 
 
 @pytest.mark.parametrize("method", ["cvode-sparse", "ida"])

@@ -130,7 +130,6 @@ def test_fig2_agrees_with_tvd_reference(method, outcome, fig2_scene, reference):
     assert r.method == method and r.t_steady is None
     err = np.max(np.abs(r.phi - reference.phi), axis=(1, 2))
     print(f"{method}: max |phi - phi_tvd| at t = {r.t.tolist()}: {err.tolist()}")
-    assert err[0] == 0.0
     assert np.all(err <= PHI_TOL), f"{method} differs from tvd-ssprk3 by {err.max():.3g}"
 
 

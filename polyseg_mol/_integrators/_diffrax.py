@@ -19,6 +19,7 @@ run through host callbacks (:mod:`polyseg_mol._host`).  Timings are in
 
 from __future__ import annotations
 
+import functools
 from types import SimpleNamespace
 from typing import ClassVar
 
@@ -29,6 +30,15 @@ from .._jax import jax_modules
 from ._base import Integrator, define
 from ._loop import StepFailure
 from ._options import Choice, Flag, max_steps, tolerances
+
+
+@functools.cache
+def _program_module():
+    """The compiled-program module (imports diffrax, lineax and equinox)."""
+    from . import _diffrax_program
+
+    return _diffrax_program
+
 
 DENSE_MAX = 3000  # unknowns above which a dense Jacobian is refused
 MIN_OUTPUT_SLOTS = 64  # output times are padded to a power of two at least this, so runs share programs
@@ -76,8 +86,7 @@ class DiffraxIntegrator(Integrator):
 
     def start(self, y0, t_eval, t_end, steady_tol, run):
         run.jax()
-        with run.compiling():  # imports diffrax, lineax, equinox
-            from . import _diffrax_program as program
+        program = run.first_time(_program_module)
 
         s = self.settings
         self._program_module = program

@@ -73,8 +73,14 @@ class Run:
         """``(jax, jax.numpy)``; importing them the first time counts as ``compile_time``."""
         from .._jax import jax_modules
 
+        return self.first_time(jax_modules)
+
+    def first_time(self, fn):
+        """``fn()`` (a cached import or build), timed as ``compile_time`` unless it ran before."""
+        if getattr(fn, "cache_info", None) is not None and fn.cache_info().currsize:
+            return fn()
         with self.compiling():
-            return jax_modules()
+            return fn()
 
     def program(self, key, build):
         """The model's cached program ``key``; its build on first use counts as ``compile_time``."""
