@@ -45,13 +45,9 @@ def _build(model, stages, has_steady):
             u = a * phi + b * (u + dt * du)
         return u
 
-    def resume(phi, dphi, rate, crit, t, t_stop, cfl, budget, tol):
-        """Continue from a state whose tendency is known (no evaluation at entry)."""
-        init = dict(t=t, phi=phi, dphi=dphi, rate=rate, crit=crit, prev_t=t, prev_crit=crit,
-                    prev_phi=phi, steps=jnp.int64(0), bad=jnp.bool_(False))
-        return run_from(init, t_stop, cfl, budget, tol)
-
-    def run_from(init, t_stop, cfl, budget, tol):
+    def advance(phi, dphi, rate, crit, t, t_stop, cfl, budget, tol):
+        """Step from ``phi`` (its tendency, rate and criterion known) until ``t_stop``, the
+        budget, the steady state or a non-finite state."""
         def going(c):
             return (c["t"] < t_stop) & (c["steps"] < budget) & ~(c["crit"] <= tol) & ~c["bad"]
 
@@ -67,14 +63,15 @@ def _build(model, stages, has_steady):
                         prev_crit=c["crit"], prev_phi=c["phi"], steps=c["steps"] + 1,
                         bad=~jnp.all(jnp.isfinite(phi)))
 
+        init = dict(t=t, phi=phi, dphi=dphi, rate=rate, crit=crit, prev_t=t, prev_crit=crit,
+                    prev_phi=phi, steps=jnp.int64(0), bad=jnp.bool_(False))
         return jax.lax.while_loop(going, body, init)
 
     f64 = jax.ShapeDtypeStruct((), jnp.float64)
     state = jax.ShapeDtypeStruct((model.nz, model.ns), jnp.float64)
-    evaluate = jax.jit(L).lower(state).compile()
-    advance = jax.jit(resume).lower(state, state, f64, f64, f64, f64, f64,
-                                    jax.ShapeDtypeStruct((), jnp.int64), f64).compile()
-    return evaluate, advance
+    return (jax.jit(L).lower(state).compile(),
+            jax.jit(advance).lower(state, state, f64, f64, f64, f64, f64,
+                                   jax.ShapeDtypeStruct((), jnp.int64), f64).compile())
 
 
 class CompiledTVD(ExplicitTVD):
