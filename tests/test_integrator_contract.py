@@ -134,12 +134,12 @@ def test_scipy_counts_every_rhs_evaluation_exactly(steady_tol):
 
 
 def test_wall_time_excludes_compilation():
-    """A fresh model's first cvode-gmres run compiles; that time is reported apart from wall_time."""
+    """A fresh model's first cvode run compiles its RHS; that time is reported apart from wall_time."""
     scene = pm.Scene(**{**SMALL, "nz": 13})  # a model no other test builds
     start = time.perf_counter()
-    first = pm.solve(scene, "cvode-gmres")
+    first = pm.solve(scene, "cvode")
     elapsed = time.perf_counter() - start
-    second = pm.solve(scene, "cvode-gmres")
+    second = pm.solve(scene, "cvode")
     assert first.stats["compile_time"] > 0.0 and second.stats["compile_time"] == 0.0
     assert first.stats["steps"] == second.stats["steps"]
     # disjoint: had wall_time included the compilation, the two would add up to more than elapsed
@@ -150,7 +150,8 @@ def test_wall_time_excludes_compilation():
 def test_no_misleading_sparse_jacobian_warning(method):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        r = pm.solve(pm.Scene(**SMALL), method)
+        # the paper scene: its compiled Jacobians are shared with test_stiff_integrators
+        r = pm.solve(pm.Scene.builtin("paper-fig2"), method, t_eval=[0.0, 0.5])
     assert r.stats["jac_evals"] > 0  # the exact Jacobian was used
     assert not [w for w in caught if "Jacobian" in str(w.message)], [str(w.message) for w in caught]
 
