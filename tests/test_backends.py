@@ -1,6 +1,6 @@
 """The one right-hand side on two array backends: numpy and jitted jax.numpy.
 
-``_operators.tendency`` is written once against ``xp``; the implicit
+``Model.tendency`` (its terms' fluxes) is written once against ``xp``; the implicit
 integrators run it as a jitted JAX function (``_jax.compiled``) and the
 explicit ones with numpy.  The two must agree to round-off on random valid
 states (``phi > 0``, ``sum_j phi_j w_j = 1`` in every cell), for every limiter,
