@@ -19,7 +19,8 @@ An integrator class
    :meth:`~Integrator.crossing` for the steady-state stop.
 
 The loop owns the outputs, the steady-state stop, ``max_steps``, the NaN
-and Inf check, progress, the statistics and :class:`~polyseg_mol.SolverError`.
+and Inf check, progress, the statistics and :class:`~polyseg_mol.SolverError`;
+it sets ``self.run`` (:class:`._loop.Run`) and ``self.t_end`` before ``start``.
 """
 
 from __future__ import annotations
@@ -86,7 +87,7 @@ class Integrator(abc.ABC):
             raise ValueError(f"method {self.name!r} cannot solve this model: {reason}")
         self.model = model
         self.shape = (model.nz, model.ns)
-        self.t = self.t_old = 0.0
+        self.t = self.t_old = self.t_end = 0.0
         self.y = None
 
     @classmethod

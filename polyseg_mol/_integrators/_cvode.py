@@ -36,7 +36,6 @@ class CVODE(SundialsIntegrator):
     def start(self, y0, t_eval, t_end, steady_tol, run):
         import sksundae as sun
 
-        self.t_end = t_end
         run.jax()
         self._f = compiled(self.model)
         run.warm("rhs", self._f, y0)

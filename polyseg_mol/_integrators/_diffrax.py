@@ -94,7 +94,7 @@ class DiffraxIntegrator(Integrator):
         key = ("diffrax", self.scheme, slots, steady_tol is not None, run.progress is not None,
                s["max_steps"], s["linear_solver"], s["count_evals"])
         self._program = run.program(key, lambda: program.build(self.model, self.scheme, *key[2:]))
-        self.t_end, self.steady_tol = t_end, steady_tol
+        self.steady_tol = steady_tol
         self.t_eval = np.concatenate([t_eval, np.full(slots - t_eval.size, t_end)])  # padding: repeats of t_end
         self.y = y0
         self.event = False

@@ -40,7 +40,6 @@ class IDA(SundialsIntegrator):
     def start(self, y0, t_eval, t_end, steady_tol, run):
         import sksundae as sun
 
-        self.t_end = t_end
         stats = run.stats
         run.jax()
         dae = dae_form(self.model)

@@ -110,7 +110,7 @@ class Run:
 def integrate(stepper, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -> RawSolution:
     """Integrate ``stepper`` from ``t = 0`` to ``t_end``; see the module docstring."""
     run = stepper.run = Run(stepper, progress)
-    stepper.t = stepper.t_old = 0.0
+    stepper.t, stepper.t_old, stepper.t_end = 0.0, 0.0, float(t_end)
     stats = run.stats
     max_steps = stepper.settings["max_steps"]
     start = time.perf_counter()
