@@ -157,27 +157,21 @@ class Model:
         The rate is the sum of the terms' rates, e.g. ``max|v|/dz + 2D/dz^2``:
         an explicit step of size ``cfl / rate`` is stable.
         """
-        terms = self.terms if terms is None else terms
-        if not terms:
-            return xp.zeros_like(phi), 0.0
-        flux, rate = 0.0, 0.0
-        for k, term in enumerate(terms):
-            f, r = term.flux_and_rate(phi, xp)
-            flux = f if k == 0 else flux + f
-            rate = rate + r
-        return divergence(flux, self.grid.dz, xp), rate
+        pairs = [t.flux_and_rate(phi, xp) for t in (self.terms if terms is None else terms)]
+        return self._divergence(phi, [f for f, _ in pairs], xp), sum((r for _, r in pairs), 0.0)
 
     def tendency(self, phi, xp=np, terms=None):
         """``dphi/dt`` of shape (nz, ns): the one right-hand side of eq. 3.2."""
-        return self.tendency_and_rate(phi, xp, terms)[0]
+        return self._divergence(phi, [t.flux(phi, xp) for t in (self.terms if terms is None else terms)], xp)
 
     def decoupled_tendency(self, phi, at, xp):
         """The tendency with the coupling between sizes frozen at the state ``at``."""
-        if not self.terms:
+        return self._divergence(phi, [t.decoupled_flux(phi, at, xp) for t in self.terms], xp)
+
+    def _divergence(self, phi, fluxes, xp):
+        if not fluxes:
             return xp.zeros_like(phi)
-        flux = sum((t.decoupled_flux(phi, at, xp) for t in self.terms[1:]),
-                   self.terms[0].decoupled_flux(phi, at, xp))
-        return divergence(flux, self.grid.dz, xp)
+        return divergence(sum(fluxes[1:], fluxes[0]), self.grid.dz, xp)
 
     def flat_rhs(self, xp=np):
         """``f(y)`` on the flat state ``y`` (z-major, ``k = i*ns + j``)."""

@@ -253,6 +253,10 @@ class Segregation(Term):
         v = self.velocity(sbar_f, rhobar_f, xp)
         return phi_f * v, xp.max(xp.abs(v)) / self.grid.dz
 
+    def flux(self, phi, xp):
+        phi_f, sbar_f, rhobar_f = self.face_state(phi, xp)
+        return phi_f * self.velocity(sbar_f, rhobar_f, xp)
+
     def decoupled_flux(self, phi, at, xp):
         _, sbar_f, rhobar_f = self.face_state(at, xp)
         phi_f, _, _ = self.composition(phi, xp)
