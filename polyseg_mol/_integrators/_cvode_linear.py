@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import abc
 
+import numpy as np
+
 from .._jacobian import ColouredJacobian, half_bandwidth, structure
 from .._jax import compiled
 from .._preconditioner import SeparablePreconditioner
@@ -58,7 +60,6 @@ class PreconditionedGMRES(LinearSolver):
     counts_linear_solves = True
 
     def options(self, model, run, y0, settings):
-        import numpy as np
         import sksundae as sun
 
         jvp = compiled(model, "jvp")
