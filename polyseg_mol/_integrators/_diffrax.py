@@ -132,9 +132,9 @@ class DiffraxIntegrator(Integrator):
         if self.settings["count_evals"]:
             jac_cost = 0
             if implicit:
-                terms = self.model.terms if self.scheme == "implicit" else tuple(
-                    t for t in self.model.terms if t.linear)
-                jac_cost = self._program_module.newton_solver(self.model, terms, self.settings["linear_solver"])[1]
+                program = self._program_module
+                jac_cost = program.newton_solver(self.model, program.implicit_terms(self.model, self.scheme),
+                                                 self.settings["linear_solver"])[1]
             stats["rhs_evals"] += self.counts.get("rhs_evals", 0) + stats["jac_evals"] * jac_cost
             stats["linear_solves"] = self.counts.get("linear_solves", 0)
         elif implicit or self.steady_tol is not None:  # the event's bisection is not counted

@@ -59,6 +59,11 @@ def newton_solver(model, terms, linear_solver, token=None):
     return SizeTridiagonal(**kw), 1 + 3
 
 
+def implicit_terms(model, scheme):
+    """The terms the Newton iterations of ``scheme`` solve for: all, or the linear ones (IMEX)."""
+    return tuple(t for t in model.terms if t.linear) if scheme == "imex" else model.terms
+
+
 def build(model, scheme, n_eval, has_event, has_progress, max_steps, linear_solver, count):
     """The AOT-compiled solve; ``scheme`` is ``"implicit"``, ``"imex"`` or ``"explicit"``.
 
@@ -66,7 +71,7 @@ def build(model, scheme, n_eval, has_event, has_progress, max_steps, linear_solv
     it returns ``(ts, ys, result, stats)`` of :func:`diffrax.diffeqsolve`.
     """
     shape = (model.nz, model.ns)
-    implicit_terms = tuple(t for t in model.terms if t.linear) if scheme == "imex" else model.terms
+    newton_terms = implicit_terms(model, scheme)
 
     def field(terms, token):
         def f(t, y, args):
@@ -79,12 +84,12 @@ def build(model, scheme, n_eval, has_event, has_progress, max_steps, linear_solv
     def solver_and_terms(token):
         if scheme == "explicit":
             return diffrax.Tsit5(), diffrax.ODETerm(field(None, token))
-        lin, _ = newton_solver(model, implicit_terms, linear_solver, token if count else None)
+        lin, _ = newton_solver(model, newton_terms, linear_solver, token if count else None)
         if scheme == "imex":
             explicit_terms = tuple(t for t in model.terms if not t.linear)
             root = diffrax.with_stepsize_controller_tols(LinearChord)(linear_solver=lin)
             return diffrax.KenCarp4(root_finder=root), diffrax.MultiTerm(
-                diffrax.ODETerm(field(explicit_terms, token)), diffrax.ODETerm(field(implicit_terms, token)))
+                diffrax.ODETerm(field(explicit_terms, token)), diffrax.ODETerm(field(newton_terms, token)))
         root = diffrax.with_stepsize_controller_tols(RobustChord)(linear_solver=lin)
         return diffrax.Kvaerno5(root_finder=root), diffrax.ODETerm(field(None, token))
 

@@ -7,13 +7,14 @@ and what is allowed, raised before any work.
 
 from __future__ import annotations
 
+import abc
 import math
 import numbers
 from dataclasses import dataclass
 
 
 @dataclass(frozen=True)
-class Option:
+class Option(abc.ABC):
     """One option of an integrator.
 
     Parameters
@@ -28,12 +29,14 @@ class Option:
     default: object
     doc: str
 
-    def accepts(self, value) -> bool:  # pragma: no cover - overridden
-        raise NotImplementedError
+    @abc.abstractmethod
+    def accepts(self, value) -> bool:
+        """Whether ``value`` is allowed."""
 
     @property
-    def allowed(self) -> str:  # pragma: no cover - overridden
-        raise NotImplementedError
+    @abc.abstractmethod
+    def allowed(self) -> str:
+        """What is allowed, for error messages."""
 
     def validate(self, value, method: str):
         """``value`` converted to the option's type; ``ValueError`` if it is not allowed."""
