@@ -22,7 +22,6 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-from scipy.linalg.lapack import dgbtrf, dgbtrs
 
 HALF_WIDTH = 2
 MAX_MULTIPLIER = 1e3  # |l| beyond this counts as growth: pivot instead
@@ -91,6 +90,8 @@ def stable(factors, bands) -> bool:
 
 def lapack_factor(bands):
     """Partially pivoted LU (``gbtrf``) of all lanes as one banded matrix, lane after lane."""
+    from scipy.linalg.lapack import dgbtrf
+
     k = HALF_WIDTH
     nz, lanes = bands.shape[1:]
     ab = np.zeros((3 * k + 1, lanes, nz))
@@ -106,6 +107,8 @@ def lapack_factor(bands):
 
 def lapack_solve(lu_piv, r):
     """Solve ``(nz, lanes)`` right-hand sides with :func:`lapack_factor`'s result."""
+    from scipy.linalg.lapack import dgbtrs
+
     lu, piv = lu_piv
     x, _ = dgbtrs(lu, HALF_WIDTH, HALF_WIDTH, r.T.reshape(-1), piv)
     return x.reshape(r.shape[1], r.shape[0]).T

@@ -20,7 +20,6 @@ mean, whatever the number of sizes.
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
 
 from ._operators import divergence
 from ._terms import TINY_FACE_MASS
@@ -167,6 +166,8 @@ class DAEForm:
         self._rows = np.concatenate(rows)
         self._cols = np.concatenate(cols)
         self._blocks = blocks
+        import scipy.sparse as sp
+
         pattern = sp.csc_matrix((np.arange(1, self._rows.size + 1), (self._rows, self._cols)),
                                 shape=(self.n, self.n))
         pattern.sort_indices()

@@ -13,7 +13,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 
 def half_bandwidth(model) -> int:
@@ -25,7 +24,7 @@ def half_bandwidth(model) -> int:
 class Structure:
     """Sparsity, bandwidths and a column colouring of the RHS Jacobian."""
 
-    pattern: sp.csc_matrix  # boolean (N, N)
+    pattern: object  # boolean scipy.sparse.csc_matrix (N, N)
     lband: int
     uband: int
     colours: np.ndarray  # (N,) colour of each column
@@ -61,6 +60,8 @@ def structure(model) -> Structure:
         rows, cols = [np.arange(n)], [np.arange(n)]
     rows = np.concatenate(rows)
     cols = np.concatenate(cols)
+    import scipy.sparse as sp
+
     pattern = sp.csc_matrix((np.ones(rows.size, dtype=bool), (rows, cols)), shape=(n, n))
     pattern.sum_duplicates()
     pattern.sort_indices()
@@ -75,8 +76,10 @@ def structure(model) -> Structure:
     return Structure(pattern=pattern, lband=band, uband=band, colours=colours, n_colours=n_colours)
 
 
-def is_valid_colouring(pattern: sp.spmatrix, colours: np.ndarray) -> bool:
-    """True when no two columns of one colour share a row of ``pattern``."""
+def is_valid_colouring(pattern, colours: np.ndarray) -> bool:
+    """True when no two columns of one colour share a row of the sparse ``pattern``."""
+    import scipy.sparse as sp
+
     csr = sp.csr_matrix(pattern)
     for i in range(csr.shape[0]):
         c = colours[csr.indices[csr.indptr[i]:csr.indptr[i + 1]]]
@@ -124,6 +127,9 @@ class ColouredJacobian:
         self.n_evals += 1
         return compressed[self._rows, self._pick]
 
-    def csc(self, y) -> sp.csc_matrix:
+    def csc(self, y):
+        """The Jacobian at ``y`` as a ``scipy.sparse.csc_matrix``."""
+        import scipy.sparse as sp
+
         p = self.struct.pattern
         return sp.csc_matrix((self.csc_data(y), p.indices, p.indptr), shape=p.shape)

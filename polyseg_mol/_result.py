@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -128,12 +126,15 @@ class Result:
         attrs.update({f"stats_{k}": ("n/a" if v is None else v) for k, v in self.stats.items()})
         return xr.Dataset(data, coords=coords, attrs=attrs)
 
-    def to_netcdf(self, path) -> Path:
+    def to_netcdf(self, path):
         """Write :meth:`to_xarray` to a netCDF file, atomically.
 
         The file appears only once it is complete; a failure leaves nothing
-        behind.
+        behind.  Returns the path as a :class:`pathlib.Path`.
         """
+        import tempfile
+        from pathlib import Path
+
         path = Path(path)
         ds = self.to_xarray()
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")

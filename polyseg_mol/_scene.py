@@ -10,11 +10,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
-from importlib import resources
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -314,6 +311,9 @@ class Scene:
     @classmethod
     def from_toml(cls, path) -> Scene:
         """Read a scene from a TOML file (schema in ``docs/scenes.md``)."""
+        import tomllib
+        from pathlib import Path
+
         path = Path(path)
         try:
             with path.open("rb") as fh:
@@ -330,8 +330,9 @@ class Scene:
         names = builtin_scenes()
         if name not in names:
             raise SceneError(f"unknown built-in scene {name!r}; choose one of {', '.join(names)}")
-        text = resources.files("polyseg_mol.scenes").joinpath(f"{name}.toml").read_text()
-        return cls.from_dict(tomllib.loads(text))
+        import tomllib
+
+        return cls.from_dict(tomllib.loads(_scene_files()[name].read_text()))
 
     def to_dict(self) -> dict:
         """The scene as a nested mapping with the TOML layout (unset fields omitted)."""
@@ -358,11 +359,18 @@ class Scene:
 
         text = tomli_w.dumps(self.to_dict())
         if path is not None:
-            Path(path).write_text(text)
+            with open(path, "w") as fh:
+                fh.write(text)
         return text
 
 
 def builtin_scenes() -> list[str]:
     """Names of the built-in scenes."""
+    return sorted(_scene_files())
+
+
+def _scene_files() -> dict:
+    from importlib import resources
+
     files = resources.files("polyseg_mol.scenes").iterdir()
-    return sorted(f.name[:-5] for f in files if f.name.endswith(".toml"))
+    return {f.name[:-5]: f for f in files if f.name.endswith(".toml")}
