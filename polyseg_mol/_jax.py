@@ -12,10 +12,23 @@ from ._operators import PREFIX_SUMS
 
 SCAN_BELOW = 128  # classes below which XLA gets a prefix scan instead of its cumsum
 
+#: programs loaded from / compiled past the persistent cache in this process (JAX's monitoring events)
+CACHE_EVENTS = {"cache_hits": 0, "cache_misses": 0}
+_EVENTS = {f"/jax/compilation_cache/{key}": key for key in CACHE_EVENTS}
+
+
+def _count_cache_event(event, **kwargs):
+    key = _EVENTS.get(event)
+    if key is not None:
+        CACHE_EVENTS[key] += 1
+
 
 @functools.cache
 def jax_modules():
     """Import jax with float64 enabled; return ``(jax, jax.numpy)``.
+
+    Points JAX's persistent compilation cache at :func:`polyseg_mol.cache.directory`
+    and counts its hits and misses in :data:`CACHE_EVENTS`.
 
     Registers jax.numpy's prefix sum for :func:`polyseg_mol._operators.prefix_sum`:
     XLA on CPU lowers ``cumsum`` to a windowed reduction, which is slower than
@@ -24,7 +37,11 @@ def jax_modules():
     """
     import jax
 
+    from . import cache
+
     jax.config.update("jax_enable_x64", True)
+    cache.apply()
+    jax.monitoring.register_event_listener(_count_cache_event)
     import jax.numpy as jnp
     from jax.lax import associative_scan
 

@@ -209,7 +209,7 @@ class Model:
         return phi.sum(axis=-2) * self.sizes.w * self.grid.dz
 
 
-@functools.lru_cache(maxsize=32)
+@functools.lru_cache(maxsize=128)
 def _shared(model: Model) -> Model:
     """The first-built instance equal to ``model``, so equal scenes share compiled programs."""
     return model

@@ -3,7 +3,8 @@
 ``J_sep`` is the Jacobian of the model's tendency with the coupling between
 sizes frozen (:meth:`~polyseg_mol.Model.decoupled_tendency`): one
 pentadiagonal system in ``z`` per size class, exact from ``2r + 1``
-coloured JVPs.  The cell sums ``S = sum_j w_j phi_j`` are then given the
+coloured JVPs (JAX) or approximated by as many coloured one-sided
+differences (numpy).  The cell sums ``S = sum_j w_j phi_j`` are then given the
 value of the exact Newton correction, which the frozen coupling misses (see
 :meth:`SeparablePreconditioner.solve`).
 """
@@ -16,6 +17,8 @@ import numpy as np
 
 from . import _banded as banded
 from ._jax import compiled, jax_modules
+
+ROOT_EPS = float(np.sqrt(np.finfo(float).eps))
 
 
 def _with_exact_sums(x, w, xp):
@@ -47,10 +50,14 @@ class SeparablePreconditioner:
     growth); :meth:`solve` applies ``P^-1``.  CVODE refactors through its
     set-up callback whenever ``gamma`` has changed by more than its
     threshold, as for a stored Newton matrix.
+
+    With ``backend="numpy"`` nothing is compiled: ``J_sep`` comes from
+    coloured differences of the numpy tendency and ``P`` is factored and
+    solved by LAPACK.
     """
 
-    def __init__(self, model):
-        _, jnp = jax_modules()
+    def __init__(self, model, backend: str = "jax"):
+        self.backend = backend
         self.nz, self.ns = model.nz, model.ns
         self.r = max(model.radius, 1)
         period = 2 * self.r + 1
@@ -58,10 +65,17 @@ class SeparablePreconditioner:
         cell = np.repeat(np.arange(self.nz), self.ns)
         seeds = np.zeros((n, period))
         seeds[np.arange(n), cell % period] = 1.0
-        self._seeds = jnp.asarray(seeds)
-        self._jvp = compiled(model, "jvp_batch_decoupled")
         self._w = model.sizes.w
-        self._w_device = jnp.asarray(self._w)
+        if backend == "jax":
+            _, jnp = jax_modules()
+            self._seeds, self._w_device = jnp.asarray(seeds), jnp.asarray(self._w)
+            self._jvp = compiled(model, "jvp_batch_decoupled")
+            #: tendency evaluations per :meth:`setup` (in RHS-call equivalents)
+            self.evals_per_setup = period
+        else:
+            self._seeds = seeds
+            self._jvp = _difference_quotients(model)
+            self.evals_per_setup = period + 1
         # J_sep[(i, j), (i + d, j)] goes to bands[d + 2, i, j]; lane ns is the cell-sum operator
         self._bands = np.zeros((2 * banded.HALF_WIDTH + 1, self.nz, self.ns + 1))
         self._scatter = []
@@ -92,12 +106,13 @@ class SeparablePreconditioner:
         """LU-factor ``P`` and the cell-sum operator ``I - gamma D L`` (see :meth:`solve`)."""
         p = -gamma * self._bands
         p[banded.HALF_WIDTH] += 1.0
-        factors = banded.factor(p)
-        if banded.stable(factors, p):
-            self._factors, self._pivoted = factors, None
-        else:
-            self._factors, self._pivoted = None, banded.lapack_factor(p)
+        if self.backend == "jax":
+            factors = banded.factor(p)
+            if banded.stable(factors, p):
+                self._factors, self._pivoted = factors, None
+                return
             self.n_pivoted += 1
+        self._factors, self._pivoted = None, banded.lapack_factor(p)
 
     def solve(self, rvec):
         """Apply ``P^-1``, then give each cell's sum ``S = sum_j w_j z_ij`` its exact value.
@@ -120,3 +135,19 @@ class SeparablePreconditioner:
         rz = rvec.reshape(self.nz, self.ns)
         x = banded.lapack_solve(self._pivoted, np.concatenate([rz, (rz @ self._w)[:, None]], axis=1))
         return _with_exact_sums(x, self._w, np).reshape(-1)
+
+
+def _difference_quotients(model):
+    """``(y, seeds) -> J_sep seeds`` by one-sided differences of the numpy decoupled tendency."""
+    shape = (model.nz, model.ns)
+
+    def tendency(u, at):
+        return model.decoupled_tendency(u.reshape(shape), at, np).reshape(-1)
+
+    def jvp_batch(y, seeds):
+        at = y.reshape(shape)
+        base = tendency(y, at)
+        h = ROOT_EPS * max(1.0, float(np.max(np.abs(y))))
+        return np.stack([(tendency(y + h * seed, at) - base) / h for seed in seeds.T], axis=1)
+
+    return jvp_batch

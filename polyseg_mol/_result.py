@@ -26,10 +26,15 @@ class Result:
         Grainsize distribution (density in s; volume fraction = ``phi * weights``).
     stats : dict
         ``steps, rejected_steps, rhs_evals, jac_evals, linear_solves,
-        wall_time, compile_time``.
+        wall_time, compile_time, cache_hits, cache_misses`` (see
+        ``docs/integrators.md``).
     t_steady : float or None
         Time at which the paper's steady criterion was met, when the run was
         asked to stop there.
+    backend : str
+        ``"numpy"`` or ``"jax"``: the array library that evaluated the RHS.
+    compile_times : dict
+        ``compile_time`` by program, e.g. ``{"import jax": 2.1, "rhs": 0.3}``.
     """
 
     scene: object
@@ -39,6 +44,8 @@ class Result:
     phi: np.ndarray
     stats: dict
     t_steady: float | None = None
+    backend: str = "numpy"
+    compile_times: dict | None = None
 
     @property
     def z(self) -> np.ndarray:
@@ -119,7 +126,7 @@ class Result:
             "s": ("s", self.s, {"units": "1", "long_name": "grainsize in units of the largest grain"}),
             "weight": ("s", self.weights, {"units": "1", "long_name": "quadrature weight of each size class"}),
         }
-        attrs = {"method": self.method, "scene_name": self.scene.name,
+        attrs = {"method": self.method, "backend": self.backend, "scene_name": self.scene.name,
                  "scene_toml": self.scene.to_toml(), "source": "polyseg_mol"}
         if self.t_steady is not None:
             attrs["t_steady"] = self.t_steady

@@ -99,7 +99,8 @@ def solve(scene, method: str = "tvd", t_eval=None, rtol=None, atol=None, *,
     stats = {k: (None if v is None else float(v) if k.endswith("time") else int(v))
              for k, v in raw.stats.items()}
     return Result(scene=scene, model=model, method=method, t=raw.t, phi=phi,
-                  stats=stats, t_steady=raw.t_steady)
+                  stats=stats, t_steady=raw.t_steady, backend=raw.backend,
+                  compile_times=dict(raw.compile_times))
 
 
 def segregation_time(scene_or_result, tol: float = 0.01, *, method: str = "tvd", **options) -> float:

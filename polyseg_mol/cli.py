@@ -1,6 +1,6 @@
 """The ``polyseg`` command line (also ``python -m polyseg_mol``).
 
-Subcommands: ``run``, ``scenes``, ``methods`` and ``plot``; see
+Subcommands: ``run``, ``scenes``, ``methods``, ``plot`` and ``cache``; see
 ``docs/cli.md``.  Exit codes: 0 success, 1 the solver failed, 2 bad input
 (one line ``polyseg: error: ...`` on stderr, nothing written), 130
 interrupted.
@@ -67,6 +67,11 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--rtol", type=float, help="relative tolerance (adaptive methods only)")
     run.add_argument("--atol", type=float, help="absolute tolerance (adaptive methods only)")
     run.add_argument("--cfl", type=float, help="CFL fraction of the stable step (explicit TVD methods)")
+    run.add_argument("--backend", choices=("auto", "numpy", "jax"),
+                     help="array library of the RHS for cvode, cvode-gmres and scipy-*; default auto")
+    cache = run.add_mutually_exclusive_group()
+    cache.add_argument("--cache-dir", metavar="DIR", help="directory of the compiled-program cache")
+    cache.add_argument("--no-cache", action="store_true", help="neither read nor write compiled programs")
     run.add_argument("--quiet", "-q", action="store_true", help="print nothing but errors")
 
     sub.add_parser("scenes", help="list the built-in scenes", description="List the built-in scenes.")
@@ -77,6 +82,11 @@ def _build_parser() -> argparse.ArgumentParser:
                           description="Draw the paper's Fig. 2 panels from a file written by 'run --out'.")
     plot.add_argument("file", metavar="FILE.nc", help="netCDF file written by 'polyseg run --out'")
     plot.add_argument("--out", metavar="FIG.png", help="figure file; default FILE with .png")
+
+    cache = sub.add_parser("cache", help="show or clear the compiled-program cache",
+                           description="Show or clear the cache of compiled JAX programs "
+                                       "(relocate it with POLYSEG_CACHE_DIR; 'off' turns it off).")
+    cache.add_argument("action", choices=("info", "clear"), help="info: where and how big; clear: delete it")
     return parser
 
 
@@ -219,6 +229,7 @@ def _summary(result) -> str:
     nz = len(z)
     cells = {"base": 0, "middle": nz // 2, "top": nz - 1}
     st = result.stats
+    chosen = "backend" in _integrators.get_integrator(result.method).defaults()  # the method can use either
 
     def stat(key, fmt="{}"):
         value = st.get(key)
@@ -226,7 +237,7 @@ def _summary(result) -> str:
 
     lines = [
         f"scene            {sc.name}" + (f"  ({sc.description})" if sc.description else ""),
-        f"method           {result.method}",
+        f"method           {result.method}" + (f" (RHS on {result.backend})" if chosen else ""),
         f"grid             nz x ns = {nz} x {len(result.s)}",
         f"final sbar       (t = {result.t[-1]:g}) "
         + ", ".join(f"{k} {sbar[i]:.4f} (z = {z[i]:.3g})" for k, i in cells.items()),
@@ -237,7 +248,10 @@ def _summary(result) -> str:
         f"wall time        {stat('wall_time', '{:.3g}')} s",
     ]
     if st.get("compile_time"):
-        lines.append(f"compile time     {st['compile_time']:.3g} s")
+        programs = ", ".join(f"{k} {v:.2g} s" for k, v in result.compile_times.items())
+        lines.append(f"compile time     {st['compile_time']:.3g} s ({programs})")
+    if st.get("cache_hits") or st.get("cache_misses"):
+        lines.append(f"program cache    {st['cache_hits']} loaded, {st['cache_misses']} compiled")
     if result.t_steady is not None:
         lines.append(f"steady at        t = {result.t_steady:.4g}")
     return "\n".join(lines)
@@ -249,12 +263,16 @@ def _cmd_run(args) -> int:
     if overrides:
         scene = scene.override(overrides)
     _integrators.get_integrator(args.method)
-    options = {} if args.cfl is None else {"cfl": args.cfl}
-    from .plotting import figure_format
+    options = {k: v for k, v in (("cfl", args.cfl), ("backend", args.backend)) if v is not None}
+    if args.no_cache or args.cache_dir:
+        from . import cache
 
+        cache.configure(None if args.no_cache else args.cache_dir)
     out = check_writable(args.out, "--out") if args.out else None
     fig = None
     if args.plot:
+        from .plotting import figure_format  # imports matplotlib: only when a figure is asked for
+
         fig = check_writable(args.plot, "--plot")
         try:
             figure_format(fig)
@@ -309,7 +327,18 @@ def _cmd_plot(args) -> int:
     return EXIT_OK
 
 
-_COMMANDS = {"run": _cmd_run, "scenes": _cmd_scenes, "methods": _cmd_methods, "plot": _cmd_plot}
+def _cmd_cache(args) -> int:
+    from . import cache
+
+    if args.action == "clear":
+        print(f"removed {cache.clear()} compiled programs from {cache.directory() or '(cache off)'}")
+    else:
+        print(cache.info())
+    return EXIT_OK
+
+
+_COMMANDS = {"run": _cmd_run, "scenes": _cmd_scenes, "methods": _cmd_methods, "plot": _cmd_plot,
+             "cache": _cmd_cache}
 
 
 def _one_line(exc) -> str:

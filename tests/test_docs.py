@@ -40,8 +40,9 @@ Command-line transcripts (fences tagged ``bash``/``console``/``shell``/``sh`` or
     compared with its stdout lines followed by its stderr lines. Commands of one
     fence run in order in the same directory. ``...`` inside a line matches any
     text; a line that is just ``...`` matches any number of lines. Lines
-    starting with ``wall time`` or ``compile time`` are dropped on both sides:
-    they are timings and change from run to run. Every other line is compared,
+    starting with ``wall time``, ``compile time`` or ``program cache`` are
+    dropped on both sides: they are timings and cache states and change from
+    run to run. Every other line is compared,
     including the statistics (mass and partition errors, step and RHS counts),
     which are deterministic for the explicit ``tvd`` method the examples use.
     Fences without a ``$`` line (commands with no shown output) are not run.
@@ -70,7 +71,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DOC_FILES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 PYTHON_TAGS = {"python", "py", "pycon"}
 SHELL_TAGS = {"", "bash", "console", "shell", "sh", "shell-session"}
-TIMING_LINE = re.compile(r"(wall time|compile time)\b")
+TIMING_LINE = re.compile(r"(wall time|compile time|program cache)\b")
 FENCE = re.compile(r"^```([\w+-]*)[^\n]*\n(.*?)^```[ \t]*$", re.M | re.S)
 
 

@@ -134,13 +134,20 @@ def test_scipy_counts_every_rhs_evaluation_exactly(steady_tol):
 
 
 def test_wall_time_excludes_compilation():
-    """A fresh model's first cvode run compiles its RHS; that time is reported apart from wall_time."""
+    """A fresh model's first cvode run on JAX compiles its RHS; that time is reported apart from
+    wall_time, by program, and the numpy RHS compiles nothing."""
     scene = pm.Scene(**{**SMALL, "nz": 13})  # a model no other test builds
     start = time.perf_counter()
-    first = pm.solve(scene, "cvode")
+    first = pm.solve(scene, "cvode", backend="jax")
     elapsed = time.perf_counter() - start
-    second = pm.solve(scene, "cvode")
+    second = pm.solve(scene, "cvode", backend="jax")
+    plain = pm.solve(scene, "cvode", backend="numpy")
     assert first.stats["compile_time"] > 0.0 and second.stats["compile_time"] == 0.0
+    assert "rhs" in first.compile_times and sum(first.compile_times.values()) == pytest.approx(
+        first.stats["compile_time"])
+    assert first.stats["cache_misses"] >= 1 and second.stats["cache_misses"] == 0  # the session's cache is on
+    assert (first.backend, plain.backend) == ("jax", "numpy")
+    assert plain.stats["compile_time"] == 0.0 and plain.compile_times == {}
     assert first.stats["steps"] == second.stats["steps"]
     # disjoint: had wall_time included the compilation, the two would add up to more than elapsed
     assert first.stats["wall_time"] + first.stats["compile_time"] <= elapsed

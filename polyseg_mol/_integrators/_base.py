@@ -66,6 +66,8 @@ class Integrator(abc.ABC):
     adaptive: ClassVar[bool] = False
     #: declared options
     options: ClassVar[tuple[Option, ...]] = ()
+    #: array library of the RHS, "numpy" or "jax" (set in ``start`` where an option picks it)
+    backend: ClassVar[str] = "numpy"
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)

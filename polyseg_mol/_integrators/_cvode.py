@@ -6,7 +6,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from .._jax import compiled
+from ._backend import backend_option, resolve, rhs_function
 from ._base import define
 from ._cvode_linear import BandDQ, LinearSolver, PreconditionedGMRES, SparseExact
 from ._options import Choice, Integer, max_steps, tolerances
@@ -14,7 +14,7 @@ from ._sundials import SundialsIntegrator, build_quietly
 
 
 class CVODE(SundialsIntegrator):
-    """CVODE with the RHS compiled by JAX and a linear-solver strategy.
+    """CVODE with a linear-solver strategy, the RHS on numpy or compiled by JAX.
 
     Options
     -------
@@ -24,11 +24,15 @@ class CVODE(SundialsIntegrator):
         Linear multistep family, default BDF.
     max_steps : int
         Internal steps allowed over the whole run (default 1 000 000).
+    backend : {"auto", "numpy", "jax"}
+        Array library of the RHS (and of the Jacobian products of
+        ``cvode-gmres``); see :mod:`._backend`.  ``cvode-sparse`` always uses
+        JAX, whose automatic differentiation gives its exact Jacobian.
     """
 
     linear_solver: ClassVar[LinearSolver]
     options = (*tolerances(), Choice("lmm", "BDF", "linear multistep family", choices=("BDF", "Adams")),
-               max_steps(1_000_000))
+               max_steps(1_000_000), backend_option())
 
     def rhs(self, y):
         return np.asarray(self._f(y))
@@ -36,9 +40,8 @@ class CVODE(SundialsIntegrator):
     def start(self, y0, t_eval, t_end, steady_tol, run):
         import sksundae as sun
 
-        run.jax()
-        self._f = compiled(self.model)
-        run.warm("rhs", self._f, y0)
+        self.backend = resolve(self.model, self.settings.get("backend", "jax"))
+        self._f = rhs_function(self.model, self.backend, run, y0)
         stats = run.stats
 
         def rhsfn(t, y, yp):
@@ -48,7 +51,7 @@ class CVODE(SundialsIntegrator):
         lin = self.linear_solver
         self.count_solver_jacobians = lin.solver_counts_jacobians
         opts = dict(method=self.settings["lmm"], rtol=self.settings["rtol"], atol=self.settings["atol"],
-                    **lin.options(self.model, run, y0, self.settings))
+                    **lin.options(self.model, run, y0, self.settings, self.backend))
         self.begin(build_quietly(sun.cvode.CVODE, rhsfn, **opts), y0)
         if not lin.counts_linear_solves:
             stats["linear_solves"] = None  # not exposed for direct solvers
@@ -57,7 +60,8 @@ class CVODE(SundialsIntegrator):
 CVODEBand = define(CVODE, "cvode", "SUNDIALS CVODE BDF, banded difference-quotient Jacobian",
                    linear_solver=BandDQ())
 CVODESparse = define(CVODE, "cvode-sparse", "SUNDIALS CVODE BDF, exact coloured-AD Jacobian, sparse LU "
-                     "(SuperLU_MT)", linear_solver=SparseExact())
-CVODEGMRES = define(CVODE, "cvode-gmres", "SUNDIALS CVODE BDF, GMRES with JAX Jacobian-vector products and "
+                     "(SuperLU_MT)", linear_solver=SparseExact(),
+                     options=tuple(o for o in CVODE.options if o.name != "backend"))
+CVODEGMRES = define(CVODE, "cvode-gmres", "SUNDIALS CVODE BDF, GMRES with Jacobian-vector products and "
                     "a per-size banded preconditioner", linear_solver=PreconditionedGMRES(),
                     options=(*CVODE.options, Integer("krylov_dim", 10, "GMRES basis size", minimum=1)))

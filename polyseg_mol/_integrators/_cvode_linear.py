@@ -4,8 +4,9 @@
   template: neither ``jacfn`` nor ``sparsity`` is passed with ``band``).
 - :class:`SparseExact`: the exact Jacobian from coloured forward-mode AD, as
   CSC data for SuperLU_MT.
-- :class:`PreconditionedGMRES`: matrix-free GMRES with JAX Jacobian-vector
-  products and the size-separable banded preconditioner of
+- :class:`PreconditionedGMRES`: matrix-free GMRES with Jacobian-vector
+  products (JAX forward mode, or one-sided difference quotients of the numpy
+  RHS) and the size-separable banded preconditioner of
   :mod:`polyseg_mol._preconditioner`.
 """
 
@@ -29,20 +30,23 @@ class LinearSolver(abc.ABC):
     counts_linear_solves = False
 
     @abc.abstractmethod
-    def options(self, model, run, y0, settings) -> dict:
-        """scikit-sundae options; compilations inside ``run.compiling()``."""
+    def options(self, model, run, y0, settings, backend) -> dict:
+        """scikit-sundae options; compilations inside ``run.compiling()``.
+
+        ``backend`` is ``"numpy"`` or ``"jax"`` (see :mod:`._backend`).
+        """
 
 
 class BandDQ(LinearSolver):
     solver_counts_jacobians = True
 
-    def options(self, model, run, y0, settings):
+    def options(self, model, run, y0, settings, backend):
         band = half_bandwidth(model)
         return dict(linsolver="band", lband=band, uband=band)
 
 
 class SparseExact(LinearSolver):
-    def options(self, model, run, y0, settings):
+    def options(self, model, run, y0, settings, backend):
         st = structure(model)
         jac = ColouredJacobian(model, st)
         run.warm("jvp_batch", jac.csc_data, y0)
@@ -56,28 +60,55 @@ class SparseExact(LinearSolver):
         return dict(linsolver="sparse", sparsity=st.pattern, jacfn=jacfn)
 
 
+def difference_quotient(f):
+    """``J v ~ (f(y + sigma v) - f(y)) / sigma`` from ``fy = f(y)``: one RHS call.
+
+    ``sigma = sqrt(eps) (1 + |y|) / |v|`` (2-norms) perturbs ``y`` by a
+    relative ``sqrt(eps)``, which balances truncation and round-off for a
+    smooth ``f``.
+    """
+    root_eps = np.sqrt(np.finfo(float).eps)
+
+    def jv(y, fy, v):
+        norm_v = np.linalg.norm(v)
+        if norm_v == 0.0:
+            return np.zeros_like(v)
+        sigma = root_eps * (1.0 + np.linalg.norm(y)) / norm_v
+        return (f(y + sigma * v) - fy) / sigma
+
+    return jv
+
+
 class PreconditionedGMRES(LinearSolver):
     counts_linear_solves = True
 
-    def options(self, model, run, y0, settings):
+    def options(self, model, run, y0, settings, backend):
         import sksundae as sun
 
-        jvp = compiled(model, "jvp")
-        pre = SeparablePreconditioner(model)
-        run.warm("jvp", jvp, y0, y0)
-        run.warm("jvp_batch_decoupled", pre.setup, y0)
-        run.warm("banded", lambda: (pre.factor(0.1), pre.solve(y0)))
+        pre = SeparablePreconditioner(model, backend)
         stats = run.stats
+        if backend == "jax":
+            jvp = compiled(model, "jvp")
+            run.warm("jvp", jvp, y0, y0)
+            run.warm("jvp_batch_decoupled", pre.setup, y0)
+            run.warm("banded", lambda: (pre.factor(0.1), pre.solve(y0)))
 
-        def jvsolve(t, y, yp, v, Jv):
-            stats["linear_solves"] += 1
-            Jv[:] = np.asarray(jvp(y, v))
+            def jvsolve(t, y, yp, v, Jv):
+                stats["linear_solves"] += 1
+                Jv[:] = np.asarray(jvp(y, v))
+        else:
+            jv = difference_quotient(model.flat_rhs(np))
+
+            def jvsolve(t, y, yp, v, Jv):
+                stats["linear_solves"] += 1
+                stats["rhs_evals"] += 1
+                Jv[:] = jv(y, yp, v)
 
         def psetup(t, y, yp, jok, jnew, gamma):
             if not jok:  # otherwise the stored J_sep is refactored with the new gamma
                 pre.setup(y)
                 stats["jac_evals"] += 1
-                stats["rhs_evals"] += 2 * pre.r + 1
+                stats["rhs_evals"] += pre.evals_per_setup
             jnew[0] = int(not jok)
             pre.factor(gamma)
 

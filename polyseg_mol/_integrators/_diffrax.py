@@ -73,6 +73,7 @@ class DiffraxIntegrator(Integrator):
 
     scheme: ClassVar[str]
     adaptive = True
+    backend = "jax"
     options = (*tolerances(), max_steps(1_000_000),
                Choice("linear_solver", "auto", "Newton linear solver", choices=("auto", "dense")),
                Flag("count_evals", False, "count RHS evaluations and linear solves exactly"))
@@ -86,7 +87,7 @@ class DiffraxIntegrator(Integrator):
 
     def start(self, y0, t_eval, t_end, steady_tol, run):
         run.jax()
-        program = run.first_time(_program_module)
+        program = run.first_time(_program_module, "import diffrax")
 
         s = self.settings
         self._program_module = program

@@ -29,6 +29,7 @@ class IDA(SundialsIntegrator):
     description = ("SUNDIALS IDA on the DAE with face mean sizes as algebraic unknowns, "
                    "exact sparse Jacobian")
     options = (*tolerances(), max_steps(1_000_000))
+    backend = "jax"
 
     @classmethod
     def unsupported(cls, model, settings):

@@ -11,8 +11,11 @@ reports progress, and turns every failure into a
 
 Statistics (:data:`STAT_KEYS`): counts are exact or ``None`` where the
 method does not expose them; ``wall_time`` excludes what ``compile_time``
-reports: importing JAX the first time, compiling, and the first call of a
-jitted function.
+reports: importing JAX the first time, compiling or loading from the
+persistent cache (:mod:`polyseg_mol.cache`), and the first call of a jitted
+function.  ``cache_hits`` and ``cache_misses`` count the programs the run
+loaded from that cache and those it compiled while the cache was on;
+:attr:`RawSolution.compile_times` splits ``compile_time`` by program.
 """
 
 from __future__ import annotations
@@ -25,9 +28,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._errors import SolverError
+from .._jax import CACHE_EVENTS
 
 STAT_KEYS = ("steps", "rejected_steps", "rhs_evals", "jac_evals", "linear_solves",
-             "wall_time", "compile_time")
+             "wall_time", "compile_time", "cache_hits", "cache_misses")
 
 NONFINITE = ("the state became NaN or infinite",
              "lower cfl or loosen rtol/atol, use a smooth limiter (vanalbada), or check the scene")
@@ -47,12 +51,15 @@ class StepFailure(Exception):
 
 @dataclass
 class RawSolution:
-    """What the loop returns: times, flat states (nt, N), stats, steady time."""
+    """What the loop returns: times, flat states (nt, N), stats, steady time and
+    the compile time by program (``{"rhs": 0.4, "import jax": 2.1, ...}``)."""
 
     t: np.ndarray
     y: np.ndarray
     stats: dict = field(default_factory=empty_stats)
     t_steady: float | None = None
+    compile_times: dict = field(default_factory=dict)
+    backend: str = "numpy"
 
 
 class Run:
@@ -61,8 +68,17 @@ class Run:
 
     def __init__(self, stepper, progress):
         self.stats = empty_stats()
+        self.compile_times: dict[str, float] = {}
         self.progress = progress
         self._stepper = stepper
+        self._cache_events = dict(CACHE_EVENTS)
+
+    def finish(self, wall_start):
+        """Set ``wall_time`` and the cache counts at the end of the run."""
+        stats = self.stats
+        stats["wall_time"] = time.perf_counter() - wall_start - stats["compile_time"]
+        for key in ("cache_hits", "cache_misses"):
+            stats[key] = CACHE_EVENTS[key] - self._cache_events[key]
 
     def rhs(self, y):
         """The integrator's numpy RHS, counted in ``rhs_evals``."""
@@ -73,38 +89,41 @@ class Run:
         """``(jax, jax.numpy)``; importing them the first time counts as ``compile_time``."""
         from .._jax import jax_modules
 
-        return self.first_time(jax_modules)
+        return self.first_time(jax_modules, "import jax")
 
-    def first_time(self, fn):
+    def first_time(self, fn, label):
         """``fn()`` (a cached import or build), timed as ``compile_time`` unless it ran before."""
         if getattr(fn, "cache_info", None) is not None and fn.cache_info().currsize:
             return fn()
-        with self.compiling():
+        with self.compiling(label):
             return fn()
 
-    def program(self, key, build):
-        """The model's cached program ``key``; its build on first use counts as ``compile_time``."""
+    def program(self, key, build, label=None):
+        """The model's cached program ``key`` (a tuple); its build on first use counts as
+        ``compile_time``, under ``label`` (default ``key[0]``)."""
         cache = self._stepper.model.programs
         if key in cache:
             return cache.get(key, build)
-        with self.compiling():
+        with self.compiling(label or key[0]):
             return cache.get(key, build)
 
     def warm(self, key, fn, *args):
         """Call the jitted ``fn`` once to compile it, the first time the model uses ``key``."""
         if self._stepper.model.programs.first_use(key):
             jax, _ = self.jax()
-            with self.compiling():
+            with self.compiling(key):
                 jax.block_until_ready(fn(*args))
 
     @contextlib.contextmanager
-    def compiling(self):
-        """Time spent inside is ``compile_time``, not ``wall_time``."""
+    def compiling(self, label):
+        """Time spent inside is ``compile_time`` (of program ``label``), not ``wall_time``."""
         start = time.perf_counter()
         try:
             yield
         finally:
-            self.stats["compile_time"] += time.perf_counter() - start
+            spent = time.perf_counter() - start
+            self.stats["compile_time"] += spent
+            self.compile_times[label] = self.compile_times.get(label, 0.0) + spent
 
 
 def integrate(stepper, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -> RawSolution:
@@ -152,9 +171,10 @@ def integrate(stepper, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -
             record(t_steady, stepper.state_at(t_steady) if t_steady > 0 else y0)
     except StepFailure as failure:
         stats["steps"] += failure.steps
-        stats["wall_time"] = time.perf_counter() - start - stats["compile_time"]
+        run.finish(start)
         t_fail = stepper.t if failure.t is None else failure.t
         raise SolverError(stepper.name, float(t_fail), stats, failure.reason, failure.suggestion) from None
-    stats["wall_time"] = time.perf_counter() - start - stats["compile_time"]
-    return RawSolution(t=np.asarray(out_t, dtype=float),
-                       y=np.asarray(out_y).reshape(len(out_t), y0.size), stats=stats, t_steady=t_steady)
+    run.finish(start)
+    return RawSolution(t=np.asarray(out_t, dtype=float), y=np.asarray(out_y).reshape(len(out_t), y0.size),
+                       stats=stats, t_steady=t_steady, compile_times=run.compile_times,
+                       backend=stepper.backend)

@@ -11,7 +11,10 @@ from __future__ import annotations
 
 from typing import ClassVar
 
+import numpy as np
+
 from .._jacobian import half_bandwidth, structure
+from ._backend import backend_option, resolve, rhs_function
 from ._base import Integrator, define
 from ._loop import StepFailure
 from ._options import max_steps, tolerances
@@ -26,12 +29,17 @@ class ScipyIntegrator(Integrator):
         Tolerances (default 1e-6, 1e-9).
     max_steps : int
         Steps allowed over the whole run (default 1 000 000).
+    backend : {"auto", "numpy", "jax"}
+        Array library of the RHS; see :mod:`._backend`.
     """
 
     solver_class: ClassVar[str]
     banded: ClassVar[bool] = False  # pass the bandwidths instead of the sparsity pattern
     adaptive = True
-    options = (*tolerances(), max_steps(1_000_000))
+    options = (*tolerances(), max_steps(1_000_000), backend_option())
+
+    def rhs(self, y):
+        return np.asarray(self._f(y))
 
     def jacobian_structure(self) -> dict:
         if self.banded:
@@ -42,6 +50,8 @@ class ScipyIntegrator(Integrator):
     def start(self, y0, t_eval, t_end, steady_tol, run):
         from scipy import integrate
 
+        self.backend = resolve(self.model, self.settings["backend"])
+        self._f = rhs_function(self.model, self.backend, run, y0)
         cls = getattr(integrate, self.solver_class)
         self.solver = cls(lambda t, y: run.rhs(y), 0.0, y0, t_end, rtol=self.settings["rtol"],
                           atol=self.settings["atol"], **self.jacobian_structure())

@@ -80,6 +80,8 @@ class CompiledTVD(ExplicitTVD):
     Options as for the numpy schemes.
     """
 
+    backend = "jax"
+
     def start(self, y0, t_eval, t_end, steady_tol, run):
         jax, jnp = run.jax()
         self.steady = steady_tol is not None

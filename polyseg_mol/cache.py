@@ -1,0 +1,148 @@
+"""The persistent cache of compiled programs: JAX's compilation cache, on disk.
+
+A method that compiles with JAX (``tvd-jax``, ``cvode-sparse``, ``ida``,
+the ``diffrax-*`` methods, and ``cvode``/``cvode-gmres``/``scipy-*`` with
+``backend="jax"``) stores each compiled XLA executable here, so that a later
+process with the same program (same shapes, options and package versions)
+loads it instead of compiling again.  Tracing a program is not cached: a
+diffrax program, whose cost is mostly tracing, gains little.
+
+Where it lives, first match wins:
+
+1. :func:`configure` called in this process;
+2. the environment variable ``POLYSEG_CACHE_DIR``: a directory, or ``off``
+   (also ``0``, ``false``, ``none`` or empty) to turn the cache off;
+3. ``$XDG_CACHE_HOME/polyseg_mol/jax``, else ``~/.cache/polyseg_mol/jax``.
+
+The command line: ``polyseg cache info`` and ``polyseg cache clear``, and
+``polyseg run --cache-dir DIR`` / ``--no-cache``.
+
+Only share a cache directory with users you trust: JAX runs what it loads
+from there.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+__all__ = ["CacheInfo", "clear", "configure", "directory", "info"]
+
+ENV = "POLYSEG_CACHE_DIR"
+OFF_VALUES = ("", "off", "0", "false", "none")
+#: suffixes of the files JAX's cache writes (an entry and its access time)
+ENTRY_SUFFIXES = ("-cache", "-atime")
+#: the standard cache-directory tag (https://bford.info/cachedir/), written on first use
+TAG_NAME = "CACHEDIR.TAG"
+TAG_TEXT = ("Signature: 8a477f597d28d172789f06886806bc55\n"
+            "# This directory holds compiled programs of polyseg_mol (JAX's persistent compilation cache).\n")
+
+_configured: list = []  # [path or None] once configure() was called
+
+
+def _default() -> str:
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "polyseg_mol", "jax")
+
+
+def directory() -> str | None:
+    """The cache directory in force, or None when the cache is off."""
+    if _configured:
+        return _configured[0]
+    value = os.environ.get(ENV)
+    if value is None:
+        return _default()
+    if value.strip().lower() in OFF_VALUES:
+        return None
+    return os.path.abspath(os.path.expanduser(value))
+
+
+def configure(path) -> None:
+    """Use ``path`` as the cache directory from now on; ``None`` turns the cache off.
+
+    Takes effect for programs compiled after the call, in this process only
+    (it overrides ``POLYSEG_CACHE_DIR``).
+    """
+    if path is not None and not isinstance(path, (str, os.PathLike)):
+        raise ValueError(f"path: must be a directory name or None, got {path!r}")
+    _configured[:] = [None if path is None else os.path.abspath(os.fspath(path))]
+    import sys
+
+    if "jax" in sys.modules:  # already set up by _jax.jax_modules: apply now
+        apply()
+
+
+def apply() -> None:
+    """Point JAX's persistent compilation cache at :func:`directory` (called once JAX is imported)."""
+    import jax
+    from jax.experimental.compilation_cache import compilation_cache
+
+    path = directory()
+    if path is not None:
+        try:
+            os.makedirs(path, exist_ok=True)
+            tag = os.path.join(path, TAG_NAME)
+            if not os.path.exists(tag):
+                with open(tag, "w") as fh:
+                    fh.write(TAG_TEXT)
+        except OSError:
+            path = None  # an unwritable cache is no cache; compiling still works
+    compilation_cache.reset_cache()
+    jax.config.update("jax_enable_compilation_cache", path is not None)
+    jax.config.update("jax_compilation_cache_dir", path)
+    # cache every program: most of ours compile in well under JAX's default 1 s threshold
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+
+
+@dataclass(frozen=True)
+class CacheInfo:
+    """What :func:`info` reports."""
+
+    directory: str | None
+    entries: int
+    size_bytes: int
+
+    def __str__(self) -> str:
+        if self.directory is None:
+            return "cache            off"
+        return (f"cache            {self.directory}\n"
+                f"entries          {self.entries}\n"
+                f"size             {self.size_bytes / 2**20:.1f} MiB")
+
+
+def _entries(path):
+    try:
+        names = os.listdir(path)
+    except (FileNotFoundError, NotADirectoryError):
+        return []
+    return [os.path.join(path, n) for n in names if n.endswith(ENTRY_SUFFIXES)]
+
+
+def info() -> CacheInfo:
+    """The cache directory, its number of compiled programs and their size on disk."""
+    path = directory()
+    if path is None:
+        return CacheInfo(None, 0, 0)
+    files = _entries(path)
+    size = sum(os.path.getsize(f) for f in files if os.path.isfile(f))
+    return CacheInfo(path, sum(f.endswith(ENTRY_SUFFIXES[0]) for f in files), size)
+
+
+def clear() -> int:
+    """Delete the compiled programs in the cache directory; return how many.
+
+    Only files named like JAX's cache entries are removed, so pointing the
+    cache at a directory that holds other files never deletes those.
+    """
+    path = directory()
+    if path is None:
+        return 0
+    removed = 0
+    for f in _entries(path):
+        try:
+            os.remove(f)
+        except FileNotFoundError:
+            continue
+        removed += f.endswith(ENTRY_SUFFIXES[0])
+    return removed
