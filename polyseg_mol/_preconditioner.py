@@ -17,6 +17,7 @@ import numpy as np
 
 from . import _banded as banded
 from ._jax import compiled, jax_modules
+from ._operators import divergence
 
 ROOT_EPS = float(np.sqrt(np.finfo(float).eps))
 
@@ -138,16 +139,26 @@ class SeparablePreconditioner:
 
 
 def _difference_quotients(model):
-    """``(y, seeds) -> J_sep seeds`` by one-sided differences of the numpy decoupled tendency."""
-    shape = (model.nz, model.ns)
+    """``(y, seeds) -> J_sep seeds`` by one-sided differences of the numpy decoupled flux.
 
-    def tendency(u, at):
-        return model.decoupled_tendency(u.reshape(shape), at, np).reshape(-1)
+    The differences are taken of the face fluxes and their divergence formed
+    afterwards, so that every column of ``J_sep`` sums to zero to round-off
+    (the divergence form conserves each class's mass exactly) instead of to
+    the ``eps / h`` of differencing the tendency itself.
+    """
+    shape = (model.nz, model.ns)
+    dz = model.grid.dz
+
+    def flux(u, at):
+        return sum(t.decoupled_flux(u.reshape(shape), at, np) for t in model.terms)
 
     def jvp_batch(y, seeds):
+        if not model.terms:  # nothing moves: J_sep = 0
+            return np.zeros((y.size, seeds.shape[1]))
         at = y.reshape(shape)
-        base = tendency(y, at)
+        base = flux(y, at)
         h = ROOT_EPS * max(1.0, float(np.max(np.abs(y))))
-        return np.stack([(tendency(y + h * seed, at) - base) / h for seed in seeds.T], axis=1)
+        return np.stack([divergence((flux(y + h * seed, at) - base) / h, dz, np).reshape(-1)
+                         for seed in seeds.T], axis=1)
 
     return jvp_batch

@@ -104,6 +104,11 @@ class Result:
         """The result as an ``xarray.Dataset`` with coordinates t, z, s."""
         import xarray as xr
 
+        data, coords, attrs = self._dataset_parts()
+        return xr.Dataset(data, coords=coords, attrs=attrs)
+
+    def _dataset_parts(self):
+        """``(data, coords, attrs)`` of :meth:`to_xarray`, variables as ``(dims, values, attrs)``."""
         dims = {"phi": ("t", "z", "s"), "sbar": ("t", "z"), "shear_rate": ("t", "z"),
                 "velocity": ("t", "z"), "mass": ("t", "s"), "partition_error": ("t",),
                 "mass_error": ("t",)}
@@ -131,23 +136,27 @@ class Result:
         if self.t_steady is not None:
             attrs["t_steady"] = self.t_steady
         attrs.update({f"stats_{k}": ("n/a" if v is None else v) for k, v in self.stats.items()})
-        return xr.Dataset(data, coords=coords, attrs=attrs)
+        return data, coords, attrs
 
     def to_netcdf(self, path):
-        """Write :meth:`to_xarray` to a netCDF file, atomically.
+        """Write :meth:`to_xarray` to a netCDF-4 file, atomically.
 
-        The file appears only once it is complete; a failure leaves nothing
-        behind.  Returns the path as a :class:`pathlib.Path`.
+        The file is the one ``to_xarray().to_netcdf(path)`` writes, without
+        importing xarray (see :mod:`polyseg_mol._netcdf`).  It appears only
+        once it is complete; a failure leaves nothing behind.  Returns the
+        path as a :class:`pathlib.Path`.
         """
         import tempfile
         from pathlib import Path
 
+        from . import _netcdf
+
         path = Path(path)
-        ds = self.to_xarray()
+        parts = self._dataset_parts()
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
         os.close(fd)
         try:
-            ds.to_netcdf(tmp)
+            _netcdf.write(tmp, *parts)
             umask = os.umask(0)
             os.umask(umask)
             os.chmod(tmp, 0o666 & ~umask)

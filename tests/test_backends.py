@@ -9,6 +9,9 @@ both face fluxes and every physics switch a scene can turn on.
 Each distinct model compiles once (about half a second), so the grid is split:
 every limiter x flux on one physics with all terms on, and every physics
 combination on the paper's limiter (superbee), 34 compilations in all.
+
+The methods that can use either (``backend`` option) must give the same
+solution on both.
 """
 
 from __future__ import annotations
@@ -131,3 +134,39 @@ def test_rheology_does_not_change_the_rhs(random_state):
     flowing = _model("two", 0.01, True, True)
     phi = random_state(plain, rng)
     np.testing.assert_array_equal(plain.tendency(phi, np), flowing.tendency(phi, np))
+
+
+# -- the backend option of the methods that can run on either ------------------------
+
+
+def test_auto_backend_switches_on_the_number_of_unknowns():
+    from types import SimpleNamespace
+
+    from polyseg_mol._integrators._backend import JAX_FROM_UNKNOWNS, resolve
+
+    small, large = SimpleNamespace(n_unknowns=JAX_FROM_UNKNOWNS - 1), SimpleNamespace(n_unknowns=JAX_FROM_UNKNOWNS)
+    assert (resolve(small, "auto"), resolve(large, "auto")) == ("numpy", "jax")
+    assert (resolve(large, "numpy"), resolve(small, "jax")) == ("numpy", "jax")
+
+
+def test_backend_option_is_checked():
+    import polyseg_mol as pm
+
+    scene = Scene.builtin("paper-fig2")
+    with pytest.raises(ValueError, match="option 'backend' of method 'cvode'.*'auto', 'numpy', 'jax'"):
+        pm.solve(scene, "cvode", backend="gpu")
+    with pytest.raises(ValueError, match="option 'backend' is not understood by method 'cvode-sparse'"):
+        pm.solve(scene, "cvode-sparse", backend="numpy")  # its exact Jacobian needs JAX
+
+
+@pytest.mark.parametrize("method", ["cvode", "cvode-gmres", "scipy-bdf"])
+def test_methods_agree_on_either_backend(method, fig2_scene):
+    """The numpy and the compiled RHS (and, for cvode-gmres, DQ against AD Jacobian products and
+    LAPACK against the scans) give the same solution to well within the tolerance."""
+    import polyseg_mol as pm
+
+    runs = {b: pm.solve(fig2_scene, method, backend=b, rtol=1e-7, atol=1e-9) for b in ("numpy", "jax")}
+    assert {b: r.backend for b, r in runs.items()} == {"numpy": "numpy", "jax": "jax"}
+    assert runs["numpy"].stats["compile_time"] == 0.0
+    np.testing.assert_allclose(runs["numpy"].phi, runs["jax"].phi, rtol=0, atol=2e-6)
+    assert runs["numpy"].partition_error.max() <= 1e-9

@@ -80,3 +80,25 @@ def test_preconditioner_paths_agree(limiter, monkeypatch):
     pre.factor(0.3)
     assert pre.n_pivoted == 1
     np.testing.assert_allclose(pre.solve(r), scans, rtol=1e-11, atol=1e-12 * np.abs(scans).max())
+
+
+def test_numpy_preconditioner_matches_the_compiled_one():
+    """Coloured one-sided differences of the numpy tendency give ``J_sep`` to about sqrt(eps)
+    of the AD values, and LAPACK's solve then agrees with the scans to the same order."""
+    from polyseg_mol._mixture import initial_phi
+    from polyseg_mol._preconditioner import SeparablePreconditioner
+
+    scene = pm.Scene.builtin("paper-fig2")  # superbee is piecewise linear: no kink within h of these states
+    model = pm.Model.from_scene(scene)
+    rng = np.random.default_rng(4)
+    phi = initial_phi(scene) * (1 + 0.2 * rng.random((model.nz, model.ns)))
+    y = (phi / (phi @ model.sizes.w)[:, None]).reshape(-1)
+    pres = {b: SeparablePreconditioner(model, b) for b in ("jax", "numpy")}
+    for pre in pres.values():
+        pre.setup(y)
+        pre.factor(0.3)
+    exact, approx = pres["jax"]._bands, pres["numpy"]._bands
+    assert np.max(np.abs(approx - exact)) <= 1e-6 * np.max(np.abs(exact))
+    r = rng.standard_normal(model.n_unknowns)
+    scans, lapack = pres["jax"].solve(r), pres["numpy"].solve(r)
+    np.testing.assert_allclose(lapack, scans, rtol=0, atol=1e-6 * np.abs(scans).max())

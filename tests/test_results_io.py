@@ -11,7 +11,7 @@ import xarray as xr
 from scipy.integrate import quad
 
 import polyseg_mol as pm
-from polyseg_mol import Scene
+from polyseg_mol import Scene, _netcdf
 
 RHEOLOGY = dict(theta=27.0, mu_c=0.32, k=0.7)
 
@@ -187,6 +187,30 @@ def test_netcdf_round_trip(which, request, tmp_path):
     assert ds["phi"].attrs["long_name"]
 
 
+@pytest.mark.parametrize("which", ["fig2_result", "rich_result"])
+def test_netcdf_is_the_file_xarray_writes(which, request, tmp_path):
+    """``to_netcdf`` writes without xarray; the file matches xarray's own, attribute by attribute."""
+    import netCDF4
+
+    r = request.getfixturevalue(which)
+    ours, theirs = r.to_netcdf(tmp_path / "ours.nc"), tmp_path / "theirs.nc"
+    r.to_xarray().to_netcdf(theirs)
+    with xr.open_dataset(ours) as a, xr.open_dataset(theirs) as b:
+        assert a.identical(b) and a.identical(r.to_xarray())
+    with netCDF4.Dataset(ours) as a, netCDF4.Dataset(theirs) as b:
+        assert a.data_model == b.data_model and list(a.dimensions) == list(b.dimensions)
+        assert list(a.variables) == list(b.variables)
+
+        def attrs(obj):
+            return [(k, repr(obj.getncattr(k))) for k in obj.ncattrs()]
+
+        assert attrs(a) == attrs(b)
+        for name in a.variables:
+            va, vb = a[name], b[name]
+            assert (va.dimensions, va.dtype, va.chunking(), attrs(va)) == (
+                vb.dimensions, vb.dtype, vb.chunking(), attrs(vb)), name
+
+
 def test_rich_result_stopped_at_steady(rich_result):
     assert rich_result.t_steady is not None and rich_result.t_steady < 60.0
 
@@ -203,12 +227,12 @@ def test_netcdf_failure_leaves_old_file_and_no_temp(fig2_result, tmp_path, monke
     target = tmp_path / "run.nc"
     target.write_bytes(b"previous")
 
-    def broken(self, path, *args, **kwargs):
+    def broken(path, *args, **kwargs):
         with open(path, "wb") as fh:
             fh.write(b"half")
         raise RuntimeError("disk full")
 
-    monkeypatch.setattr(xr.Dataset, "to_netcdf", broken)
+    monkeypatch.setattr(_netcdf, "write", broken)
     with pytest.raises(RuntimeError, match="disk full"):
         fig2_result.to_netcdf(target)
     assert target.read_bytes() == b"previous"

@@ -38,7 +38,7 @@ STIFF = ["cvode", "cvode-sparse", "cvode-gmres", "scipy-bdf", "scipy-radau", "sc
          "diffrax-kvaerno5", "diffrax-kencarp4"]
 
 
-def _preconditioner_error(model, gamma=0.3, seed=5):
+def _preconditioner_error(model, gamma=0.3, seed=5, backend="jax"):
     """How far ``P^-1 r`` of cvode-gmres is from keeping what ``(I - gamma J)^-1 r`` keeps.
 
     The exact inverse is a dense solve with the coloured-AD Jacobian.  ``J``
@@ -53,7 +53,7 @@ def _preconditioner_error(model, gamma=0.3, seed=5):
     from polyseg_mol._preconditioner import SeparablePreconditioner
 
     rng = np.random.default_rng(seed)
-    pre = SeparablePreconditioner(model)
+    pre = SeparablePreconditioner(model, backend)
     phi = initial_phi(pm.Scene.builtin("paper-fig2")) * (1 + 0.2 * rng.random((model.nz, model.ns)))
     y = (phi / (phi @ model.sizes.w)[:, None]).reshape(-1)
     pre.setup(y)
@@ -216,8 +216,9 @@ def test_cvode_gmres_steps_like_the_direct_solver(outcome, fig2_scene):
     assert gmres["linear_solves"] <= 3 * gmres["steps"], gmres
 
 
-def test_gmres_preconditioner_keeps_what_the_exact_inverse_keeps(fig2_scene):
-    mass, partition = _preconditioner_error(pm.Model.from_scene(fig2_scene))
+@pytest.mark.parametrize("backend", ["jax", "numpy"])
+def test_gmres_preconditioner_keeps_what_the_exact_inverse_keeps(backend, fig2_scene):
+    mass, partition = _preconditioner_error(pm.Model.from_scene(fig2_scene), backend=backend)
     assert mass <= 1e-12, f"P^-1 changes the per-size mass by {mass:.3g} (relative)"
     assert partition <= 1e-12, f"P^-1 gets the per-cell w-sums wrong by {partition:.3g} (relative)"
 

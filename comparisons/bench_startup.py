@@ -1,0 +1,221 @@
+"""Time to first solution: what a user waits for in a fresh process.
+
+Everything is measured in this one run on this machine, side by side, each
+case in a fresh ``python`` process, the cases interleaved round by round so
+that load on a shared machine hits all of them alike (median and minimum of
+``--rounds``):
+
+1. ``import polyseg_mol`` against ``import numpy`` (``python -X importtime``,
+   cumulative microseconds of the top-level import; bytecode compiled first).
+2. ``polyseg run paper-fig2 --out r.nc`` end to end (process start to exit)
+   for ``tvd`` and ``cvode-gmres``; cvode-gmres with its default backend
+   (``auto``: numpy at this size) and forced onto JAX, the JAX runs with a
+   cold cache (a fresh empty ``POLYSEG_CACHE_DIR``) and a warm one.
+3. The integrator benchmark's main scene (``bench_integrators.py``: nz = 200,
+   ns = 40, van Albada, t in [0, 25]) end to end through the same command
+   line, each method at the loosest tolerance that reaches max |phi - ref| <=
+   1e-5 in that benchmark (cvode-gmres rtol 1e-5, scipy-bdf rtol 5.6e-6, atol
+   = rtol * 1e-3).  The error of every timed run is checked against a tight
+   reference (cvode-gmres, rtol 1e-10, computed once and cached in
+   ``comparisons/out``).  Beside each: the compile-free time, a second solve
+   of the same scene in one process.
+
+Run from the repository root::
+
+    python comparisons/bench_startup.py            # about 5 min on 2 cores
+    python comparisons/bench_startup.py --rounds 1 # smoke run
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+OUT = ROOT / "comparisons" / "out"
+MAIN_SET = ["grid.nz=200", "sizes.ns=40", 'numerics.limiter="vanalbada"']
+MAIN_SETTINGS = {"cvode-gmres": 1e-5, "scipy-bdf": 5.6e-6}  # bench_results.md, run D
+TARGET = 1e-5
+REFERENCE = {"method": "cvode-gmres", "rtol": 1e-10, "atol": 1e-13, "backend": "jax"}
+
+
+def child_env(cache_dir=None) -> dict:
+    env = dict(os.environ)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)  # a user's install has its bytecode
+    env["POLYSEG_CACHE_DIR"] = "off" if cache_dir is None else str(cache_dir)
+    return env
+
+
+def timed(argv, env) -> float:
+    start = time.perf_counter()
+    subprocess.run(argv, check=True, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    return time.perf_counter() - start
+
+
+def import_time(module: str) -> float:
+    out = subprocess.run([sys.executable, "-X", "importtime", "-c", f"import {module}"], check=True,
+                         env=child_env(), capture_output=True, text=True).stderr
+    line = [row for row in out.splitlines() if row.rstrip().endswith(f"| {module}")][-1]
+    return int(line.split("|")[1]) / 1e6
+
+
+def polyseg(*args) -> list[str]:
+    return [sys.executable, "-m", "polyseg_mol", "run", *args, "--quiet"]
+
+
+def summary(times) -> str:
+    return f"{statistics.median(times):6.2f} s (min {min(times):.2f})"
+
+
+def run_rounds(cases: dict, rounds: int) -> dict:
+    """``cases``: label -> callable returning seconds; interleaved, ``rounds`` times."""
+    times = {label: [] for label in cases}
+    for _ in range(rounds):
+        for label, case in cases.items():
+            times[label].append(case())
+    return times
+
+
+def cache_case(argv, state):
+    """A run with a cold (fresh, empty) or warm (pre-filled by one run) cache directory."""
+    def case():
+        with tempfile.TemporaryDirectory(prefix="polyseg-cache-") as tmp:
+            if state == "warm":
+                timed(argv, child_env(tmp))
+            return timed(argv, child_env(tmp))
+    return case
+
+
+COMPILE_FREE = """
+import json, sys, time
+import polyseg_mol as pm
+from polyseg_mol.cli import parse_overrides
+scene = pm.Scene.builtin("paper-fig2")
+overrides = parse_overrides(json.loads(sys.argv[1]))
+scene = scene.override(overrides) if overrides else scene
+options = json.loads(sys.argv[2])
+pm.solve(scene, **options)
+start = time.perf_counter()
+r = pm.solve(scene, **options)
+print(json.dumps({"second": time.perf_counter() - start, "stats": r.stats}))
+"""
+
+
+def compile_free(sets, options) -> dict:
+    out = subprocess.run([sys.executable, "-c", COMPILE_FREE, json.dumps(sets), json.dumps(options)],
+                         check=True, env=child_env(), capture_output=True, text=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def main_reference():
+    OUT.mkdir(exist_ok=True)
+    path = OUT / "startup-main-reference.npy"
+    if not path.exists():
+        import polyseg_mol as pm
+        from polyseg_mol.cli import parse_overrides
+
+        scene = pm.Scene.builtin("paper-fig2").override(parse_overrides(MAIN_SET))
+        np.save(path, pm.solve(scene, **REFERENCE).phi)
+    return np.load(path)
+
+
+def max_error(nc_path, ref) -> float:
+    import xarray as xr
+
+    with xr.open_dataset(nc_path) as ds:
+        phi = ds["phi"].values
+    return float(np.max(np.abs(phi[1:] - ref[1:])))
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=3)
+    args = parser.parse_args(argv)
+    rounds = args.rounds
+    subprocess.run([sys.executable, "-m", "compileall", "-q", str(ROOT / "polyseg_mol")], check=True)
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                            cwd=ROOT).stdout.strip()
+    print(f"# bench_startup  {time.strftime('%Y-%m-%d %H:%M')}  commit {commit}")
+    print(f"machine: nproc={os.cpu_count()}, Python {platform.python_version()}, "
+          f"load average at start {os.getloadavg()[0]:.2f}; {rounds} interleaved rounds, median (min)\n")
+
+    print("## 1. import (python -X importtime, cumulative)")
+    imports = run_rounds({"numpy": lambda: import_time("numpy"),
+                          "polyseg_mol": lambda: import_time("polyseg_mol")}, max(rounds, 5))
+    for label, t in imports.items():
+        print(f"  import {label:12s} {statistics.median(t) * 1e3:6.0f} ms (min {min(t) * 1e3:.0f})")
+    ratio = statistics.median(imports["polyseg_mol"]) / statistics.median(imports["numpy"])
+    print(f"  ratio polyseg_mol / numpy: {ratio:.2f} (target <= 1.5)\n")
+
+    work = Path(tempfile.mkdtemp(prefix="polyseg-startup-"))
+    try:
+        print("## 2. polyseg run paper-fig2 --out r.nc, end to end (fresh process)")
+        out = str(work / "r.nc")
+        tvd = polyseg("paper-fig2", "--out", out)
+        gmres = polyseg("paper-fig2", "--method", "cvode-gmres", "--out", out)
+        gmres_jax = [*gmres, "--backend", "jax"]
+        fig2 = run_rounds({
+            "tvd": lambda: timed(tvd, child_env()),
+            "cvode-gmres (auto: numpy), cold cache": cache_case(gmres, "cold"),
+            "cvode-gmres (auto: numpy), warm cache": cache_case(gmres, "warm"),
+            "cvode-gmres --backend jax, cold cache": cache_case(gmres_jax, "cold"),
+            "cvode-gmres --backend jax, warm cache": cache_case(gmres_jax, "warm"),
+        }, rounds)
+        for label, t in fig2.items():
+            print(f"  {label:40s} {summary(t)}")
+        base = statistics.median(fig2["tvd"])
+        for state, target in (("warm", 1.5), ("cold", 3.0)):
+            label = f"cvode-gmres (auto: numpy), {state} cache"
+            print(f"  ratio cvode-gmres / tvd, {state} cache: {statistics.median(fig2[label]) / base:.2f} "
+                  f"(target <= {target})")
+        print()
+
+        print("## 3. nz = 200, ns = 40, t in [0, 25], error 1e-5: end to end through the CLI (fresh process)")
+        ref = main_reference()
+        sets = [a for s in MAIN_SET for a in ("--set", s)]
+        cases, argvs = {}, {}
+        for method, rtol in MAIN_SETTINGS.items():
+            tol = ["--rtol", str(rtol), "--atol", str(rtol * 1e-3)]
+            backends = ("auto", "jax") if method == "cvode-gmres" else ("auto",)
+            for backend in backends:
+                flag = [] if backend == "auto" else ["--backend", backend]
+                for state in ("cold", "warm"):
+                    label = f"{method} rtol {rtol:g} backend {backend}, {state} cache"
+                    path = str(work / f"{method}-{backend}-{state}.nc")
+                    argvs[label] = path
+                    cases[label] = cache_case(polyseg("paper-fig2", *sets, "--method", method, *tol, *flag,
+                                                      "--out", path), state)
+        main_times = run_rounds(cases, rounds)
+        for label, t in main_times.items():
+            print(f"  {label:48s} {summary(t)}  max err {max_error(argvs[label], ref):.2e}")
+        bdf = statistics.median(main_times[f"scipy-bdf rtol {MAIN_SETTINGS['scipy-bdf']:g} backend auto, cold cache"])
+        for backend in ("auto", "jax"):
+            for state, target in (("cold", 5), ("warm", 10)):
+                label = f"cvode-gmres rtol {MAIN_SETTINGS['cvode-gmres']:g} backend {backend}, {state} cache"
+                print(f"  speed-up of cvode-gmres ({backend}) over scipy-bdf, {state} cache: "
+                      f"{bdf / statistics.median(main_times[label]):.2f} (target >= {target})")
+        print("\n  compile-free: the second solve of the scene in one process")
+        for method, rtol in MAIN_SETTINGS.items():
+            for backend in (("auto", "jax") if method == "cvode-gmres" else ("auto",)):
+                options = {"method": method, "rtol": rtol, "atol": rtol * 1e-3, "backend": backend}
+                second = compile_free(MAIN_SET, options)
+                st = second["stats"]
+                print(f"  {method} backend {backend:4s}: {second['second']:.2f} s  ({st['steps']} steps, "
+                      f"{st['rhs_evals']} RHS evaluations)")
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()
