@@ -167,6 +167,6 @@ def test_methods_agree_on_either_backend(method, fig2_scene):
 
     runs = {b: pm.solve(fig2_scene, method, backend=b, rtol=1e-7, atol=1e-9) for b in ("numpy", "jax")}
     assert {b: r.backend for b, r in runs.items()} == {"numpy": "numpy", "jax": "jax"}
-    assert runs["numpy"].stats["compile_time"] == 0.0
+    assert all(k.startswith("import ") for k in runs["numpy"].compile_times)  # nothing compiled
     np.testing.assert_allclose(runs["numpy"].phi, runs["jax"].phi, rtol=0, atol=2e-6)
     assert runs["numpy"].partition_error.max() <= 1e-9

@@ -38,8 +38,7 @@ class CVODE(SundialsIntegrator):
         return np.asarray(self._f(y))
 
     def start(self, y0, t_eval, t_end, steady_tol, run):
-        import sksundae as sun
-
+        sun = run.imported("sksundae")
         self.backend = resolve(self.model, self.settings.get("backend", "jax"))
         self._f = rhs_function(self.model, self.backend, run, y0)
         stats = run.stats

@@ -39,8 +39,7 @@ class IDA(SundialsIntegrator):
         return None
 
     def start(self, y0, t_eval, t_end, steady_tol, run):
-        import sksundae as sun
-
+        sun = run.imported("sksundae")
         stats = run.stats
         run.jax()
         dae = dae_form(self.model)

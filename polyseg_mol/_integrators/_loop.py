@@ -11,8 +11,8 @@ reports progress, and turns every failure into a
 
 Statistics (:data:`STAT_KEYS`): counts are exact or ``None`` where the
 method does not expose them; ``wall_time`` excludes what ``compile_time``
-reports: importing JAX the first time, compiling or loading from the
-persistent cache (:mod:`polyseg_mol.cache`), and the first call of a jitted
+reports: importing JAX (or scikit-sundae, scipy.integrate) the first time,
+compiling or loading from the persistent cache (:mod:`polyseg_mol.cache`), and the first call of a jitted
 function.  ``cache_hits`` and ``cache_misses`` count the programs the run
 loaded from that cache and those it compiled while the cache was on;
 :attr:`RawSolution.compile_times` splits ``compile_time`` by program.
@@ -21,6 +21,8 @@ loaded from that cache and those it compiled while the cache was on;
 from __future__ import annotations
 
 import contextlib
+import importlib
+import sys
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -90,6 +92,15 @@ class Run:
         from .._jax import jax_modules
 
         return self.first_time(jax_modules, "import jax")
+
+    def imported(self, name):
+        """The module ``name``; importing it the first time counts as ``compile_time``
+        (``"import <name>"``): a one-off cost of the back end, like importing JAX."""
+        module = sys.modules.get(name)
+        if module is not None:
+            return module
+        with self.compiling(f"import {name}"):
+            return importlib.import_module(name)
 
     def first_time(self, fn, label):
         """``fn()`` (a cached import or build), timed as ``compile_time`` unless it ran before."""

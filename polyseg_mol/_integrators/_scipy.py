@@ -48,8 +48,7 @@ class ScipyIntegrator(Integrator):
         return {"jac_sparsity": structure(self.model).pattern}
 
     def start(self, y0, t_eval, t_end, steady_tol, run):
-        from scipy import integrate
-
+        integrate = run.imported("scipy.integrate")
         self.backend = resolve(self.model, self.settings["backend"])
         self._f = rhs_function(self.model, self.backend, run, y0)
         cls = getattr(integrate, self.solver_class)
