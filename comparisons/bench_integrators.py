@@ -30,7 +30,11 @@ process (``--paired-rounds``), so that both see the same load.
 
 Times are wall-clock seconds of ``polyseg_mol.solve`` measured outside it,
 less the compile time the method reports (JAX compilation), which is shown
-apart.  Explicit runs predicted to take longer than ``--tvd-budget`` seconds
+apart.  The methods with a ``backend`` option (cvode, cvode-gmres, scipy-*)
+run on the compiled RHS (``--backend jax``, the default here; the package's
+own default, ``auto``, picks numpy at this size): this study measures the
+compile-free cost of a run, ``comparisons/bench_startup.py`` what a fresh
+process pays.  Explicit runs predicted to take longer than ``--tvd-budget`` seconds
 are not run: their time is extrapolated from a run to t = 2 and labelled.
 
 Run from the repository root::
@@ -121,9 +125,15 @@ def rss_mb():
 # -- one run -------------------------------------------------------------------------
 
 
+BACKEND_ENV = "POLYSEG_BENCH_BACKEND"  # read by the spawned workers too
+
+
 def run_once(scene, method, t_eval, ref=None, **options):
     """Solve; return wall (excl. compile), compile, stats and max error vs ``ref``."""
     import polyseg_mol as pm
+
+    if "backend" in pm.METHODS[method].defaults():
+        options = {"backend": os.environ.get(BACKEND_ENV, "jax"), **options}
 
     start = time.perf_counter()
     try:
@@ -724,6 +734,8 @@ def parse(argv=None):
     ap.add_argument("--methods", default=",".join(DEFAULT_METHODS),
                     help="comma-separated methods of the main study")
     ap.add_argument("--target", type=float, default=1e-5, help="max |phi - ref| to reach")
+    ap.add_argument("--backend", default="jax", choices=("auto", "numpy", "jax"),
+                    help="backend option of the methods that take one (default jax)")
     ap.add_argument("--ref-method", default="cvode-sparse")
     ap.add_argument("--check-method", default="cvode")
     ap.add_argument("--ref-rtol", type=float, default=1e-11)
@@ -761,6 +773,7 @@ def parse(argv=None):
                     help="seconds after which the --big run is stopped and reported as not finished")
     ap.add_argument("--quick", action="store_true", help="tiny smoke run (< 1 min)")
     args = ap.parse_args(argv)
+    os.environ[BACKEND_ENV] = args.backend
     if args.quick:
         args.nz, args.ns, args.t_end = 20, 10, 5.0
         if args.methods == ",".join(DEFAULT_METHODS):

@@ -74,6 +74,20 @@ def polyseg(*args) -> list[str]:
     return [sys.executable, "-m", "polyseg_mol", "run", *args, "--quiet"]
 
 
+def breakdown(argv, cache_dir=None) -> str:
+    """One more run with the summary: the wall and compile (imports included) times it reports."""
+    loud = [a for a in argv if a != "--quiet"]
+    start = time.perf_counter()
+    text = subprocess.run(loud, check=True, env=child_env(cache_dir), capture_output=True, text=True).stdout
+    total = time.perf_counter() - start
+    lines = {line[:17].strip(): line[17:].strip() for line in text.splitlines()}
+    wall = float(lines["wall time"].split()[0])
+    compile_line = lines.get("compile time", "0 s")
+    rest = total - wall - float(compile_line.split()[0])
+    return (f"{total:.2f} s = solve {wall:.2f} s + back end {compile_line} + the rest {rest:.2f} s "
+            f"(interpreter, numpy, polyseg_mol, scene, writing the file)")
+
+
 def summary(times) -> str:
     return f"{statistics.median(times):6.2f} s (min {min(times):.2f})"
 
@@ -175,6 +189,11 @@ def main(argv=None):
         for label, t in fig2.items():
             print(f"  {label:40s} {summary(t)}")
         base = statistics.median(fig2["tvd"])
+        print(f"  where the time goes, tvd:                 {breakdown(tvd)}")
+        with tempfile.TemporaryDirectory(prefix="polyseg-cache-") as tmp:
+            print(f"  where the time goes, cvode-gmres (numpy): {breakdown(gmres, tmp)}")
+            breakdown(gmres_jax, tmp)
+            print(f"  where the time goes, cvode-gmres (jax, warm cache): {breakdown(gmres_jax, tmp)}")
         for state, target in (("warm", 1.5), ("cold", 3.0)):
             label = f"cvode-gmres (auto: numpy), {state} cache"
             print(f"  ratio cvode-gmres / tvd, {state} cache: {statistics.median(fig2[label]) / base:.2f} "
