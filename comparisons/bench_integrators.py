@@ -30,12 +30,13 @@ process (``--paired-rounds``), so that both see the same load.
 
 Times are wall-clock seconds of ``polyseg_mol.solve`` measured outside it,
 less the compile time the method reports (JAX compilation), which is shown
-apart.  The methods with a ``backend`` option (cvode, cvode-gmres, scipy-*)
-run on the compiled RHS (``--backend jax``, the default here; the package's
-own default, ``auto``, picks numpy at this size): this study measures the
-compile-free cost of a run, ``comparisons/bench_startup.py`` what a fresh
-process pays.  Explicit runs predicted to take longer than ``--tvd-budget`` seconds
-are not run: their time is extrapolated from a run to t = 2 and labelled.
+apart.  ``cvode`` and ``cvode-gmres`` run on the compiled RHS (``--backend
+jax``, the default here; the package's own default, ``auto``, picks numpy at
+this size): this study measures the compile-free cost of a run,
+``comparisons/bench_startup.py`` what a fresh process pays.  The scipy
+baselines keep the package's default (numpy at this size).  Explicit runs
+predicted to take longer than ``--tvd-budget`` seconds are not run: their
+time is extrapolated from a run to t = 2 and labelled.
 
 Run from the repository root::
 
@@ -132,7 +133,7 @@ def run_once(scene, method, t_eval, ref=None, **options):
     """Solve; return wall (excl. compile), compile, stats and max error vs ``ref``."""
     import polyseg_mol as pm
 
-    if "backend" in pm.METHODS[method].defaults():
+    if method.startswith("cvode") and "backend" in pm.METHODS[method].defaults():
         options = {"backend": os.environ.get(BACKEND_ENV, "jax"), **options}
 
     start = time.perf_counter()
@@ -735,7 +736,7 @@ def parse(argv=None):
                     help="comma-separated methods of the main study")
     ap.add_argument("--target", type=float, default=1e-5, help="max |phi - ref| to reach")
     ap.add_argument("--backend", default="jax", choices=("auto", "numpy", "jax"),
-                    help="backend option of the methods that take one (default jax)")
+                    help="backend option of cvode and cvode-gmres (default jax)")
     ap.add_argument("--ref-method", default="cvode-sparse")
     ap.add_argument("--check-method", default="cvode")
     ap.add_argument("--ref-rtol", type=float, default=1e-11)
