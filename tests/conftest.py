@@ -6,7 +6,9 @@ operator and I/O tests reuse the same integrations instead of repeating them.
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
 import tempfile
 
 import numpy as np
@@ -17,6 +19,7 @@ import polyseg_mol as pm
 # Compiled programs go to a cache of this session's own, never the user's (tests that count
 # cache hits use directories of their own).
 os.environ["POLYSEG_CACHE_DIR"] = tempfile.mkdtemp(prefix="polyseg-test-cache-")
+atexit.register(shutil.rmtree, os.environ["POLYSEG_CACHE_DIR"], ignore_errors=True)
 
 # Inverse grading for sizes [0.5, 1]: large grains in the bottom half, fines on top.
 INVERSE_LAYERS = ({"top": 0.5, "fractions": [0.0, 1.0]}, {"top": 1.0, "fractions": [1.0, 0.0]})
