@@ -53,8 +53,14 @@ class SeparablePreconditioner:
     threshold, as for a stored Newton matrix.
 
     With ``backend="numpy"`` nothing is compiled: ``J_sep`` comes from
-    coloured differences of the numpy tendency and ``P`` is factored and
-    solved by LAPACK.
+    coloured differences of the numpy face fluxes and ``P`` is factored and
+    solved by LAPACK.  On the scene of ``bench_integrators.py`` (rtol 1e-5)
+    these differences cost cvode-gmres 162 steps against 146 with the AD
+    values (central differences: 159); the likely cause is that the limited
+    reconstruction is not differentiable where neighbouring cells are
+    equal, and there no difference quotient is the derivative AD takes.
+
+    ``evals_per_setup`` counts one :meth:`setup` in RHS-call equivalents.
     """
 
     def __init__(self, model, backend: str = "jax"):
@@ -71,7 +77,6 @@ class SeparablePreconditioner:
             _, jnp = jax_modules()
             self._seeds, self._w_device = jnp.asarray(seeds), jnp.asarray(self._w)
             self._jvp = compiled(model, "jvp_batch_decoupled")
-            #: tendency evaluations per :meth:`setup` (in RHS-call equivalents)
             self.evals_per_setup = period
         else:
             self._seeds = seeds

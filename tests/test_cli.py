@@ -322,3 +322,21 @@ def test_progress_bar_draws_on_tty_and_clears():
     with ProgressBar(10.0, quiet, enabled=False, delay=0, interval=0) as bar:
         bar(5.0)
     assert quiet.getvalue() == ""
+
+
+def test_run_backend_and_cache_options(capsys, tmp_path, monkeypatch):
+    from polyseg_mol import cache
+
+    monkeypatch.setattr(cache, "_configured", [])  # --cache-dir configures this process
+    assert main(["run", "paper-fig2", "--method", "cvode-gmres", "--backend", "numpy",
+                 "--cache-dir", str(tmp_path / "programs")]) == 0
+    out = capsys.readouterr().out
+    assert "method           cvode-gmres (RHS on numpy)\n" in out and "program cache" not in out
+    assert cache.directory() == str(tmp_path / "programs")
+    assert main(["run", "paper-fig2", "--backend", "jax"]) == 2
+    assert "option 'backend' is not understood by method 'tvd'" in capsys.readouterr().err
+    assert main(["run", "paper-fig2", "--cache-dir", str(tmp_path), "--no-cache"]) == 2
+    assert "not allowed with argument" in capsys.readouterr().err
+    monkeypatch.undo()
+    if "jax" in sys.modules:  # point JAX back at the session's cache
+        cache.apply()
