@@ -142,6 +142,17 @@ def test_progress_is_reported(fig2):
     assert np.all(np.diff(seen) >= 0)
 
 
+def test_program_without_progress_has_no_host_callback():
+    """JAX writes no program with host callbacks to the persistent cache: diffrax's own input
+    checks must not add one; the progress meter does (so the check can fail)."""
+    from polyseg_mol._integrators._diffrax_program import lowered
+
+    model = pm.Model.from_scene(pm.Scene(name="tiny", nz=4, ns=2, s_min=0.5, s_max=1.0, t_end=0.1))
+    quiet, metered = (lowered(model, "explicit", 64, False, progress, 100, "auto", False).as_text()
+                      for progress in (False, True))
+    assert "callback" not in quiet and "callback" in metered
+
+
 def test_options_are_checked(fig2):
     model, _ = model_and_initial_state(fig2)
     kvaerno5 = pm.METHODS["diffrax-kvaerno5"]

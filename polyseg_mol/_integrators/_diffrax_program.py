@@ -12,6 +12,8 @@ imported only when a diffrax method runs.
 
 from __future__ import annotations
 
+import contextlib
+
 import diffrax
 import jax
 import jax.numpy as jnp
@@ -70,6 +72,11 @@ def build(model, scheme, n_eval, has_event, has_progress, max_steps, linear_solv
     Arguments of the program: ``(y0, ts, t_end, rtol, atol, steady_tol, token)``;
     it returns ``(ts, ys, result, stats)`` of :func:`diffrax.diffeqsolve`.
     """
+    return lowered(model, scheme, n_eval, has_event, has_progress, max_steps, linear_solver, count).compile()
+
+
+def lowered(model, scheme, n_eval, has_event, has_progress, max_steps, linear_solver, count):
+    """The solve of :func:`build`, traced and lowered but not compiled."""
     shape = (model.nz, model.ns)
     newton_terms = implicit_terms(model, scheme)
 
@@ -134,7 +141,40 @@ def build(model, scheme, n_eval, has_event, has_progress, max_steps, linear_solv
     args = (jax.ShapeDtypeStruct((model.n_unknowns,), jnp.float64),
             jax.ShapeDtypeStruct((n_eval,), jnp.float64), scalar, scalar, scalar, scalar,
             jax.ShapeDtypeStruct((), jnp.int64))
-    return jax.jit(run).lower(*args).compile()
+    with _checks_without_callbacks():
+        return jax.jit(run).lower(*args)
+
+
+@contextlib.contextmanager
+def _checks_without_callbacks():
+    """Trace equinox's runtime checks (``error_if``) as NaN results, not host callbacks.
+
+    diffrax checks its inputs at run time (output times increasing and inside
+    ``[t0, t1]``, ...); equinox's default raises from a Python callback, and
+    JAX does not write a program with host callbacks to the persistent
+    cache, so every process would compile the solve again (2.5 s for
+    ``diffrax-tsit5`` and 6.6 s for ``diffrax-kvaerno5`` on ``paper-fig2``).
+    With ``nan`` a failed check fills the outputs with NaN, which the
+    integration loop reports as a :class:`~polyseg_mol.SolverError`.  The
+    switch is equinox's own setting (``EQX_ON_ERROR``), changed only while
+    this package traces its program, and only from its default ``raise``.
+    Programs with a progress bar or ``count_evals`` keep their callbacks and
+    are not cached.
+    """
+    try:
+        from equinox import _errors
+    except ImportError:  # a future equinox without the module: callbacks stay, nothing breaks
+        yield
+        return
+    previous = getattr(_errors, "EQX_ON_ERROR", None)
+    if previous != "raise":
+        yield
+        return
+    _errors.EQX_ON_ERROR = "nan"
+    try:
+        yield
+    finally:
+        _errors.EQX_ON_ERROR = previous
 
 
 def suggestion(result):
