@@ -282,7 +282,9 @@ def _cmd_run(args) -> int:
         raise ValueError("--plot: must differ from --out")
 
     with ProgressBar(scene.t_end, enabled=not args.quiet) as bar:
-        result = solve(scene, method=args.method, rtol=args.rtol, atol=args.atol, progress=bar, **options)
+        # no callback when nothing is drawn: a compiled program with one is neither faster nor cached
+        result = solve(scene, method=args.method, rtol=args.rtol, atol=args.atol,
+                       progress=bar if bar.active else None, **options)
 
     written = []
     try:
