@@ -20,10 +20,19 @@ that load on a shared machine hits all of them alike (median and minimum of
    ``comparisons/out``).  Beside each: the compile-free time, a second solve
    of the same scene in one process.
 
+With ``--switch`` (about 3 min) also the measurements behind
+``backend="auto"`` (``docs/integrators.md``): the RHS per call on numpy and
+compiled, and cvode-gmres on the main scene's settings at larger grids on
+both backends in one process (the second solve of each, and the JAX
+compile time of the first); with ``--diffrax`` (about 1 min) the time to
+build each diffrax solve of ``paper-fig2`` in a first and a second process
+sharing a cache.
+
 Run from the repository root::
 
-    python comparisons/bench_startup.py            # about 5 min on 2 cores
+    python comparisons/bench_startup.py            # about 8 min on 2 cores
     python comparisons/bench_startup.py --rounds 1 # smoke run
+    python comparisons/bench_startup.py --only --switch --diffrax
 """
 
 from __future__ import annotations
@@ -132,6 +141,73 @@ def compile_free(sets, options) -> dict:
     return json.loads(out.strip().splitlines()[-1])
 
 
+SWITCH = """
+import json, sys, time
+import numpy as np
+import polyseg_mol as pm
+from polyseg_mol._jax import compiled
+nz, ns = int(sys.argv[1]), int(sys.argv[2])
+scene = pm.Scene.builtin("paper-fig2").replace(nz=nz, ns=ns, limiter="vanalbada")
+model = pm.Model.from_scene(scene)
+out = {}
+if len(sys.argv) > 3:  # the solves first, so that the first JAX one pays import and compilation
+    for backend in ("numpy", "jax"):
+        first = pm.solve(scene, "cvode-gmres", backend=backend, rtol=1e-5, atol=1e-8)
+        start = time.perf_counter()
+        again = pm.solve(scene, "cvode-gmres", backend=backend, rtol=1e-5, atol=1e-8)
+        out[f"solve {backend} s"] = time.perf_counter() - start
+        out[f"compile {backend} s"] = first.stats["compile_time"]
+        out[f"steps {backend}"] = again.stats["steps"]
+y = pm.solve(scene.replace(t_end=0.5, outputs=(0.0, 0.5)), "tvd").phi[-1].reshape(-1)
+f, g = model.flat_rhs(np), compiled(model)
+for name, fn in (("numpy", f), ("jax", lambda u: np.asarray(g(u)))):
+    fn(y)
+    start = time.perf_counter()
+    for _ in range(100):
+        fn(y)
+    out[f"rhs {name} ms"] = (time.perf_counter() - start) * 10
+print(json.dumps(out))
+"""
+
+
+def switch_study():
+    print("## 4. behind backend='auto': RHS per call, and cvode-gmres (rtol 1e-5) on both backends")
+    print("  (one process per grid, no persistent cache; solve = the second of two, compile = the first's)")
+    for nz, ns, solve in ((20, 10, False), (200, 40, True), (500, 80, True), (1000, 100, True)):
+        argv = [sys.executable, "-c", SWITCH, str(nz), str(ns)] + (["solve"] if solve else [])
+        row = json.loads(subprocess.run(argv, check=True, env=child_env(), capture_output=True,
+                                        text=True).stdout.strip().splitlines()[-1])
+        text = f"  nz x ns = {nz} x {ns} ({nz * ns} unknowns): RHS numpy {row['rhs numpy ms']:.3f} ms, " \
+               f"jax {row['rhs jax ms']:.3f} ms"
+        if solve:
+            text += (f"; cvode-gmres numpy {row['solve numpy s']:.2f} s ({row['steps numpy']} steps), "
+                     f"jax {row['solve jax s']:.2f} s ({row['steps jax']} steps) + compile "
+                     f"{row['compile jax s']:.2f} s (import jax included)")
+        print(text, flush=True)
+    print()
+
+
+DIFFRAX = """
+import json, polyseg_mol as pm
+r = pm.solve(pm.Scene.builtin("paper-fig2"), __import__("sys").argv[1])
+print(json.dumps({"build": r.compile_times.get("diffrax"), "hits": r.stats["cache_hits"],
+                  "misses": r.stats["cache_misses"]}))
+"""
+
+
+def diffrax_study():
+    print("## 5. building the diffrax solve of paper-fig2: first and second process, one cache")
+    for method in ("diffrax-tsit5", "diffrax-kvaerno5", "diffrax-kencarp4"):
+        with tempfile.TemporaryDirectory(prefix="polyseg-cache-") as tmp:
+            rows = [json.loads(subprocess.run([sys.executable, "-c", DIFFRAX, method], check=True,
+                                              env=child_env(tmp), capture_output=True,
+                                              text=True).stdout.strip().splitlines()[-1]) for _ in range(2)]
+        print(f"  {method:18s} first {rows[0]['build']:.2f} s ({rows[0]['misses']} compiled), "
+              f"second {rows[1]['build']:.2f} s ({rows[1]['hits']} loaded, {rows[1]['misses']} compiled)",
+              flush=True)
+    print()
+
+
 def main_reference():
     OUT.mkdir(exist_ok=True)
     path = OUT / "startup-main-reference.npy"
@@ -155,6 +231,9 @@ def max_error(nc_path, ref) -> float:
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--switch", action="store_true", help="also the study behind backend='auto'")
+    parser.add_argument("--diffrax", action="store_true", help="also the diffrax build times")
+    parser.add_argument("--only", action="store_true", help="only the studies asked for by flags")
     args = parser.parse_args(argv)
     rounds = args.rounds
     subprocess.run([sys.executable, "-m", "compileall", "-q", str(ROOT / "polyseg_mol")], check=True)
@@ -163,6 +242,12 @@ def main(argv=None):
     print(f"# bench_startup  {time.strftime('%Y-%m-%d %H:%M')}  commit {commit}")
     print(f"machine: nproc={os.cpu_count()}, Python {platform.python_version()}, "
           f"load average at start {os.getloadavg()[0]:.2f}; {rounds} interleaved rounds, median (min)\n")
+    if args.switch:
+        switch_study()
+    if args.diffrax:
+        diffrax_study()
+    if args.only:
+        return
 
     print("## 1. import (python -X importtime, cumulative)")
     imports = run_rounds({"numpy": lambda: import_time("numpy"),

@@ -19,7 +19,7 @@ from .._jax import compiled
 from ._options import Choice
 
 #: unknowns (nz * ns) from which ``backend="auto"`` compiles with JAX
-JAX_FROM_UNKNOWNS = 60_000
+JAX_FROM_UNKNOWNS = 100_000
 
 BACKENDS = ("auto", "numpy", "jax")
 

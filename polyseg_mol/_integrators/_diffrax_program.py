@@ -152,8 +152,9 @@ def _checks_without_callbacks():
     diffrax checks its inputs at run time (output times increasing and inside
     ``[t0, t1]``, ...); equinox's default raises from a Python callback, and
     JAX does not write a program with host callbacks to the persistent
-    cache, so every process would compile the solve again (2.5 s for
-    ``diffrax-tsit5`` and 6.6 s for ``diffrax-kvaerno5`` on ``paper-fig2``).
+    cache, so every process would compile the solve again (on
+    ``paper-fig2``, building ``diffrax-tsit5`` takes 3.9 s in a first process
+    and 1.2 s in the next; ``comparisons/bench_startup.py --diffrax``).
     With ``nan`` a failed check fills the outputs with NaN, which the
     integration loop reports as a :class:`~polyseg_mol.SolverError`.  The
     switch is equinox's own setting (``EQX_ON_ERROR``), changed only while
