@@ -18,7 +18,7 @@ import numpy as np
 
 from .._jacobian import ColouredJacobian, half_bandwidth, structure
 from .._jax import compiled
-from .._preconditioner import SeparablePreconditioner
+from .._preconditioner import ROOT_EPS, SeparablePreconditioner
 
 
 class LinearSolver(abc.ABC):
@@ -67,13 +67,11 @@ def difference_quotient(f):
     relative ``sqrt(eps)``, which balances truncation and round-off for a
     smooth ``f``.
     """
-    root_eps = np.sqrt(np.finfo(float).eps)
-
     def jv(y, fy, v):
         norm_v = np.linalg.norm(v)
         if norm_v == 0.0:
             return np.zeros_like(v)
-        sigma = root_eps * (1.0 + np.linalg.norm(y)) / norm_v
+        sigma = ROOT_EPS * (1.0 + np.linalg.norm(y)) / norm_v
         return (f(y + sigma * v) - fy) / sigma
 
     return jv
