@@ -24,6 +24,7 @@ from there.
 from __future__ import annotations
 
 import os
+import sys
 from dataclasses import dataclass
 
 __all__ = ["CacheInfo", "clear", "configure", "directory", "info"]
@@ -66,8 +67,6 @@ def configure(path) -> None:
     if path is not None and not isinstance(path, (str, os.PathLike)):
         raise ValueError(f"path: must be a directory name or None, got {path!r}")
     _configured[:] = [None if path is None else os.path.abspath(os.fspath(path))]
-    import sys
-
     if "jax" in sys.modules:  # already set up by _jax.jax_modules: apply now
         apply()
 

@@ -65,6 +65,7 @@ from pathlib import Path
 
 import pytest
 
+from polyseg_mol import cache as program_cache
 from polyseg_mol.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -278,6 +279,18 @@ PY_BLOCKS = [block for path in DOC_FILES for block in python_blocks(path)]
 CLI_BLOCKS = [block for path in DOC_FILES for block in transcript_blocks(path)]
 
 
+@contextlib.contextmanager
+def _session_cache_kept():
+    """Examples may configure this process's compiled-program cache; the session's comes back after."""
+    saved = list(program_cache._configured)
+    try:
+        yield
+    finally:
+        program_cache._configured[:] = saved
+        if "jax" in sys.modules:
+            program_cache.apply()
+
+
 @pytest.fixture(scope="module")
 def doc_runs(tmp_path_factory):
     """``doc_runs(name)``: the runs of every python block of doc file ``name``, executed once per module."""
@@ -286,7 +299,7 @@ def doc_runs(tmp_path_factory):
     def runs(name: str) -> dict[Block, BlockRun]:
         if name not in cache:
             workdir = tmp_path_factory.mktemp(re.sub(r"\W", "_", name))
-            with contextlib.chdir(workdir):
+            with contextlib.chdir(workdir), _session_cache_kept():
                 cache[name] = run_python_blocks(python_blocks(ROOT / name))
         return cache[name]
 
