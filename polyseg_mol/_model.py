@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import _shear
 from ._grid import Grid, SizeClasses
 from ._mixture import initial_phi, size_classes
 from ._operators import divergence
@@ -76,6 +77,8 @@ class Model:
         The physics terms; the tendency is the divergence of their summed fluxes.
     shear_prefactor : float
         ``(tan(theta) - mu_c) sqrt(3/2 cos(theta)) / k``, or 1.
+    shear : {"bagnold", "uniform"}
+        Shear-rate profile (:mod:`polyseg_mol._shear`).
     programs : ProgramCache
         Compiled programs of this model (not part of its value).
     """
@@ -84,6 +87,7 @@ class Model:
     sizes: SizeClasses
     terms: tuple[Term, ...]
     shear_prefactor: float = 1.0
+    shear: str = "bagnold"
     programs: ProgramCache = field(default_factory=ProgramCache, compare=False, repr=False)
 
     @classmethod
@@ -97,14 +101,15 @@ class Model:
         terms = []
         if scene.C > 0 and (sizes.ns > 1 or density is not None):
             terms.append(Segregation(grid=grid, sizes=sizes, C=float(scene.C), density=density,
-                                     limiter=scene.limiter, flux_kind=scene.flux))
+                                     limiter=scene.limiter, flux_kind=scene.flux, shear=scene.shear))
         if scene.D > 0:
             terms.append(Diffusion(grid=grid, D=float(scene.D)))
         prefactor = 1.0
         if scene.theta is not None:
             th = math.radians(scene.theta)
             prefactor = (math.tan(th) - scene.mu_c) * math.sqrt(1.5 * math.cos(th)) / scene.k
-        return _shared(cls(grid=grid, sizes=sizes, terms=tuple(terms), shear_prefactor=prefactor))
+        return _shared(cls(grid=grid, sizes=sizes, terms=tuple(terms), shear_prefactor=prefactor,
+                           shear=scene.shear))
 
     # -- sizes and terms -------------------------------------------------------
     @property
@@ -188,21 +193,16 @@ class Model:
         return phi @ self.sizes.w
 
     def shear_rate(self, phi: np.ndarray) -> np.ndarray:
-        """Shear rate at cell centres, eq. 2.20: ``K sqrt(1 - z) / sbar``."""
-        return self.shear_prefactor * np.sqrt(1.0 - self.grid.centres) / self.mean_size(phi)
+        """Shear rate at cell centres: ``K sqrt(1 - z) / sbar`` (eq. 2.20) or ``K`` (uniform)."""
+        return self.shear_prefactor * _shear.shear_rate(self.shear, self.grid.centres, self.mean_size(phi))
 
     def velocity(self, phi: np.ndarray) -> np.ndarray:
         """Downslope velocity ``u(z) = int_0^z gammadot dz'`` at cell centres.
 
         Integrated exactly for the piecewise-constant ``sbar`` of the cells.
         """
-        faces, centres = self.grid.faces, self.grid.centres
-        depth = lambda z: (1.0 - z) ** 1.5  # noqa: E731
-        inv_sbar = self.shear_prefactor / self.mean_size(phi)
-        full = (2.0 / 3.0) * (depth(faces[:-1]) - depth(faces[1:])) * inv_sbar
-        half = (2.0 / 3.0) * (depth(faces[:-1]) - depth(centres)) * inv_sbar
-        below = np.cumsum(full, axis=-1) - full
-        return below + half
+        return self.shear_prefactor * _shear.downslope_velocity(self.shear, self.grid.faces, self.grid.centres,
+                                                                self.mean_size(phi))
 
     def mass(self, phi: np.ndarray) -> np.ndarray:
         """Volume of each size class, ``w_j dz sum_i phi_ij``, shape (..., ns)."""

@@ -115,7 +115,7 @@ class Result:
         meta = {
             "phi": ("1", "grainsize distribution, density in s (volume fraction = phi * weight)"),
             "sbar": ("1", "mean grainsize sum_j phi_j w_j s_j, in units of the largest grain"),
-            "shear_rate": ("1", "shear rate, eq. 2.20, in units of sqrt(g/H)"),
+            "shear_rate": ("1", f"shear rate ({self.model.shear} profile), in units of sqrt(g/H)"),
             "velocity": ("1", "downslope velocity int_0^z shear_rate dz, in units of sqrt(gH)"),
             "mass": ("1", "volume of each size class over the depth"),
             "partition_error": ("1", "max over z of |sum_j phi_j w_j - 1|"),
@@ -131,8 +131,8 @@ class Result:
             "s": ("s", self.s, {"units": "1", "long_name": "grainsize in units of the largest grain"}),
             "weight": ("s", self.weights, {"units": "1", "long_name": "quadrature weight of each size class"}),
         }
-        attrs = {"method": self.method, "backend": self.backend, "scene_name": self.scene.name,
-                 "scene_toml": self.scene.to_toml(), "source": "polyseg_mol"}
+        attrs = {"method": self.method, "backend": self.backend, "shear": self.model.shear,
+                 "scene_name": self.scene.name, "scene_toml": self.scene.to_toml(), "source": "polyseg_mol"}
         if self.t_steady is not None:
             attrs["t_steady"] = self.t_steady
         attrs.update({f"stats_{k}": ("n/a" if v is None else v) for k, v in self.stats.items()})

@@ -19,6 +19,7 @@ import numpy as np
 from ._errors import SceneError
 from ._limiters import LIMITERS
 from ._scene_fields import _BIN_FIELDS, _DOTTED, _PATHS, _choice, _fail, _integer, _number, _numbers
+from ._shear import PROFILES
 
 FLUXES = ("consistent", "paper")
 MIXTURES = ("uniform", "fractions", "layered", "array")
@@ -84,6 +85,10 @@ class Scene:
     theta, mu_c, k : float, optional
         Slope angle in degrees, friction coefficient and rheology constant of
         eq. 2.19, used only for the shear rate and velocity; all three or none.
+    shear : {"bagnold", "uniform"}
+        Shear-rate profile (``physics.shear``): ``K sqrt(1 - z) / sbar``
+        (eq. 2.20, default) or a uniform ``K``; it scales the segregation
+        velocity as ``gammadot / K``.
     t_end : float
         End of the run (> 0).
     outputs : sequence of float, optional
@@ -113,6 +118,7 @@ class Scene:
     theta: float | None = None
     mu_c: float | None = None
     k: float | None = None
+    shear: str = "bagnold"
     t_end: float = 25.0
     outputs: tuple[float, ...] | None = None
     limiter: str = "superbee"
@@ -152,6 +158,7 @@ class Scene:
             raise _fail("density", f"needs one value per size class ({ns}), got {len(dens)}")
         set_("density", dens)
         self._validate_rheology(set_)
+        set_("shear", _choice("shear", self.shear, PROFILES))
         set_("t_end", _number("t_end", self.t_end, positive=True))
         out = _numbers("outputs", self.outputs, nonneg=True)
         if out is not None:

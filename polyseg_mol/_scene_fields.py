@@ -28,6 +28,7 @@ _PATHS: dict[str, tuple[str | None, str]] = {
     "theta": ("physics", "theta"),
     "mu_c": ("physics", "mu_c"),
     "k": ("physics", "k"),
+    "shear": ("physics", "shear"),
     "t_end": ("time", "t_end"),
     "outputs": ("time", "outputs"),
     "limiter": ("numerics", "limiter"),

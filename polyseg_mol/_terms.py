@@ -99,7 +99,8 @@ class Diffusion(Term):
 
 @dataclass(frozen=True)
 class Segregation(Term):
-    """Limited upwind segregation flux ``C phi sqrt(1-z)/sbar (s/sbar - rho*/rhobar)``.
+    """Limited upwind segregation flux ``C phi (gammadot/K) (s/sbar - rho*/rhobar)``, with
+    ``gammadot/K = sqrt(1-z)/sbar`` (Bagnold, eq. 3.2) or 1 (uniform shear).
 
     Attributes
     ----------
@@ -110,6 +111,9 @@ class Segregation(Term):
         Intrinsic density per class; None when all are equal (no buoyancy).
     limiter : str
     flux_kind : {"consistent", "paper"}
+    shear : {"bagnold", "uniform"}
+        Shear-rate profile: the velocity's factor ``gammadot / K`` is
+        ``sqrt(1 - z) / sbar`` or 1 (:mod:`polyseg_mol._shear`).
     """
 
     grid: Grid
@@ -118,6 +122,7 @@ class Segregation(Term):
     density: tuple[float, ...] | None
     limiter: str
     flux_kind: str
+    shear: str = "bagnold"
 
     couples_sizes = True
     linear = False
@@ -176,6 +181,8 @@ class Segregation(Term):
             rel = rel - self.rho / rhobar_f[:, None]
         else:
             rel = rel - 1.0
+        if self.shear == "uniform":
+            return self.C * rel
         return (self.C * self.depth / sbar_f)[:, None] * rel
 
     def _rising_consistently(self, minus, plus, xp):

@@ -34,6 +34,8 @@ CASES = {
     "bins3-D-vanalbada-density": (
         Scene(nz=10, s_min=0.4, s_max=1.0, ns=3, C=0.8, D=0.01, density=[1.0, 2.0, 0.8],
               limiter="vanalbada"), 2, True),
+    "three-D-minmod-uniform-shear": (
+        Scene(nz=8, sizes=[0.4, 0.7, 1.0], C=1.0, D=0.01, limiter="minmod", shear="uniform"), 2, True),
     "mono-D": (Scene(nz=8, sizes=[0.8], C=1.0, D=0.02), 1, False),
     "diffusion-only-three": (Scene(nz=8, sizes=[0.5, 0.75, 1.0], C=0.0, D=0.02), 1, False),
 }

@@ -1,0 +1,72 @@
+"""Shear-rate profiles (``physics.shear``): Bagnold's ``K sqrt(1 - z)/sbar`` and a uniform ``K``.
+
+The closed forms are the paper's eq. 3.2 velocity ``C (gammadot/K)(s/sbar -
+rho*/rhobar)`` evaluated by hand: for a bimixture of uniform composition the
+face values are the cell values, so the small grains' flux is ``C Phi_a Phi_b
+(s_a - s_b)/sbar`` under uniform shear and that times ``sqrt(1 - z)/sbar``
+under Bagnold's.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import polyseg_mol as pm
+from polyseg_mol._mixture import initial_phi
+from polyseg_mol.cli import main
+
+BIMIX = dict(sizes=[0.5, 1.0], mixture="fractions", fractions=[0.3, 0.7], C=1.0, D=0.0, nz=10, t_end=2.0)
+
+
+@pytest.mark.parametrize("shear", ["uniform", "bagnold"])
+def test_bimixture_flux_is_the_closed_form(shear):
+    scene = pm.Scene(**BIMIX, shear=shear)
+    model = pm.Model.from_scene(scene)
+    flux = model.segregation.flux(initial_phi(scene), np)
+    (sa, sb), (pa, pb) = scene.sizes, scene.fractions
+    sbar = pa * sa + pb * sb
+    expected = scene.C * pa * pb * (sa - sb) / sbar * np.ones(scene.nz - 1)
+    if shear == "bagnold":
+        expected = expected * np.sqrt(1.0 - model.grid.faces[1:-1]) / sbar
+    np.testing.assert_allclose(flux[:, 0], expected, rtol=1e-14)
+    np.testing.assert_allclose(flux[:, 1], -expected, rtol=1e-14)  # the flux of volume sums to zero
+
+
+def test_diagnostics_follow_the_profile():
+    rheology = dict(theta=27.0, mu_c=0.32, k=0.7)
+    uniform = pm.Model.from_scene(pm.Scene(**BIMIX, **rheology, shear="uniform"))
+    phi = initial_phi(pm.Scene(**BIMIX))
+    K = uniform.shear_prefactor
+    assert K != 1.0
+    np.testing.assert_allclose(uniform.shear_rate(phi), K, rtol=1e-15)
+    np.testing.assert_allclose(uniform.velocity(phi), K * uniform.grid.centres, rtol=1e-14)
+    bagnold = pm.Model.from_scene(pm.Scene(**BIMIX, **rheology))
+    assert bagnold.shear == "bagnold" and bagnold is not uniform
+
+
+def test_unknown_profile_names_the_field():
+    with pytest.raises(pm.SceneError, match=r"physics.shear: unknown value 'linear'; choose one of bagnold, uniform"):
+        pm.Scene(**BIMIX, shear="linear")
+
+
+@pytest.mark.parametrize("method", ["cvode-gmres", "ida"])  # preconditioner; DAE form
+def test_implicit_and_explicit_methods_agree_under_uniform_shear(method):
+    scene = pm.Scene(**BIMIX, shear="uniform", outputs=[0.0, 1.0, 2.0])
+    explicit = pm.solve(scene, "tvd-ssprk3", cfl=0.2)
+    implicit = pm.solve(scene, method, rtol=1e-8, atol=1e-10)
+    assert np.max(np.abs(explicit.phi[-1] - explicit.phi[0])) > 0.1  # it segregates
+    np.testing.assert_allclose(implicit.phi, explicit.phi, atol=2e-3)
+    bagnold = pm.solve(scene.replace(shear="bagnold"), "tvd-ssprk3", cfl=0.2)
+    assert np.max(np.abs(bagnold.phi[-1] - explicit.phi[-1])) > 1e-2  # the profile changes phi
+
+
+def test_command_line_and_netcdf_carry_the_profile(tmp_path, capsys):
+    out = tmp_path / "r.nc"
+    assert main(["run", "fig4a", "--set", "physics.shear=uniform", "--set", "time.t_end=0.5",
+                 "--set", "time.outputs=[0.0, 0.5]", "--out", str(out), "-q"]) == 0
+    with xr.open_dataset(out) as ds:
+        assert ds.attrs["shear"] == "uniform"
+        assert 'shear = "uniform"' in ds.attrs["scene_toml"]
+        np.testing.assert_allclose(ds["shear_rate"].values, 1.0)
