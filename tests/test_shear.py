@@ -51,15 +51,29 @@ def test_unknown_profile_names_the_field():
         pm.Scene(**BIMIX, shear="linear")
 
 
-@pytest.mark.parametrize("method", ["cvode-gmres", "ida"])  # preconditioner; DAE form
-def test_implicit_and_explicit_methods_agree_under_uniform_shear(method):
+def test_implicit_and_explicit_methods_agree_under_uniform_shear():
     scene = pm.Scene(**BIMIX, shear="uniform", outputs=[0.0, 1.0, 2.0])
     explicit = pm.solve(scene, "tvd-ssprk3", cfl=0.2)
-    implicit = pm.solve(scene, method, rtol=1e-8, atol=1e-10)
+    implicit = pm.solve(scene, "cvode-gmres", rtol=1e-8, atol=1e-10)  # and its preconditioner
     assert np.max(np.abs(explicit.phi[-1] - explicit.phi[0])) > 0.1  # it segregates
     np.testing.assert_allclose(implicit.phi, explicit.phi, atol=2e-3)
     bagnold = pm.solve(scene.replace(shear="bagnold"), "tvd-ssprk3", cfl=0.2)
     assert np.max(np.abs(bagnold.phi[-1] - explicit.phi[-1])) > 1e-2  # the profile changes phi
+
+
+def test_dae_form_follows_the_profile():
+    """ida's DAE (face means as unknowns) has the ODE's tendency at its consistent state."""
+    from polyseg_mol._dae import DAEForm
+
+    scene = pm.Scene(**{**BIMIX, "mixture": "layered", "fractions": None}, shear="uniform",
+                     layers=[{"top": 0.5, "fractions": [0.0, 1.0]}, {"top": 1.0, "fractions": [1.0, 0.0]}])
+    model, phi = pm.Model.from_scene(scene), initial_phi(scene)
+    dae = DAEForm(model)
+    y0, yp0 = dae.initial_state(phi)
+    ode = model.tendency(phi, np).reshape(-1)
+    assert np.max(np.abs(ode)) > 0.1
+    np.testing.assert_allclose(yp0[: model.n_unknowns], ode, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(dae.residual(y0, yp0, np), 0.0, atol=1e-13)
 
 
 def test_command_line_and_netcdf_carry_the_profile(tmp_path, capsys):
