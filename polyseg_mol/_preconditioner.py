@@ -56,9 +56,10 @@ class SeparablePreconditioner:
     coloured differences of the numpy face fluxes and ``P`` is factored and
     solved by LAPACK.  On the scene of ``bench_integrators.py`` (rtol 1e-5)
     these differences cost cvode-gmres 162 steps against 146 with the AD
-    values (central differences: 159); the likely cause is that the limited
-    reconstruction is not differentiable where neighbouring cells are
-    equal, and there no difference quotient is the derivative AD takes.
+    values (``comparisons/bench_startup.py --switch``); the likely cause is
+    that the limited reconstruction is not differentiable where neighbouring
+    cells are equal, and there no difference quotient is the derivative AD
+    takes.
 
     ``evals_per_setup`` counts one :meth:`setup` in RHS-call equivalents.
     """

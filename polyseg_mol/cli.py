@@ -67,7 +67,7 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--rtol", type=float, help="relative tolerance (adaptive methods only)")
     run.add_argument("--atol", type=float, help="absolute tolerance (adaptive methods only)")
     run.add_argument("--cfl", type=float, help="CFL fraction of the stable step (explicit TVD methods)")
-    run.add_argument("--backend", choices=("auto", "numpy", "jax"),
+    run.add_argument("--backend", choices=_integrators.BACKENDS,
                      help="array library of the RHS for cvode, cvode-gmres and scipy-*; default auto")
     cache = run.add_mutually_exclusive_group()
     cache.add_argument("--cache-dir", metavar="DIR", help="directory of the compiled-program cache")

@@ -8,7 +8,8 @@ from __future__ import annotations
 # isort: off
 from . import _tvd, _tvd_jax, _cvode, _ida, _scipy, _diffrax  # noqa: F401 -- registers the methods
 # isort: on
+from ._backend import BACKENDS
 from ._base import METHODS, Integrator, get_integrator
 from ._loop import STAT_KEYS, RawSolution
 
-__all__ = ["METHODS", "STAT_KEYS", "Integrator", "RawSolution", "get_integrator"]
+__all__ = ["BACKENDS", "METHODS", "STAT_KEYS", "Integrator", "RawSolution", "get_integrator"]
