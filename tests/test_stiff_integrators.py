@@ -226,8 +226,17 @@ def test_gmres_preconditioner_keeps_what_the_exact_inverse_keeps(backend, fig2_s
 # -- steady state ------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("method", STIFF)
-@pytest.mark.parametrize("scene_name", ["paper-fig2", "fig4a"])
+# Every method's steady stop is checked on both scenes; on paper-fig2 the three whose runs cost
+# the most (a compilation each for the diffrax schemes, finite-difference Jacobians for Radau:
+# about 30 s together) run with -m slow only, their stop paths being checked on fig4a and in
+# test_diffrax.py by default.
+SLOW_ON_FIG2 = ("diffrax-kvaerno5", "diffrax-kencarp4", "scipy-radau")
+SEGREGATION_CASES = [pytest.param(scene, method, marks=[pytest.mark.slow] if
+                                  (scene == "paper-fig2" and method in SLOW_ON_FIG2) else [])
+                     for scene in ("paper-fig2", "fig4a") for method in STIFF]
+
+
+@pytest.mark.parametrize(("scene_name", "method"), SEGREGATION_CASES)
 def test_segregation_time_agrees(scene_name, method, outcome, scenes):
     scene = scenes[scene_name]
     t_ref = outcome("segregation_time", scene, REFERENCE[0], **REFERENCE[1])
