@@ -128,3 +128,17 @@ def test_discrete_model_converges_to_it():
         residual.append(np.abs(model.tendency(steady.cell_averages(nz))).mean())
     orders = np.log2(np.array(residual[:-1]) / residual[1:])
     assert np.all(orders > 1.7), orders
+
+
+def test_error_against_the_steady_state_uses_the_last_output():
+    scene = pm.Scene(sizes=(0.5, 1.0), mixture="fractions", fractions=(0.4, 0.6), C=1.0, D=0.05,
+                     shear="uniform", limiter="vanalbada", nz=20, t_end=12.0, outputs=[0.0, 12.0])
+    steady = steady_state(scene)
+    result = pm.solve(scene, "tvd-ssprk3")
+    norms = pm.exact.error(steady, result)
+    assert norms.t.tolist() == [12.0]
+    finer = pm.exact.error(steady, pm.solve(scene.replace(nz=40), "tvd-ssprk3"))
+    # steady to 3e-11 by t = 12, so what is left is the discretisation error: second order
+    assert 3.0 < norms.max / finer.max < 5.5
+    with pytest.raises(ValueError, match="class volumes differ"):
+        pm.exact.error(steady, pm.solve(scene.replace(fractions=(0.5, 0.5)), "tvd"))

@@ -5,6 +5,8 @@ compares one with a :class:`~polyseg_mol.Result` in the L1, L2 and max norms
 (cell averages against cell averages).  See ``docs/verification.md``.
 """
 
+from ._error import ErrorNorms, error
+from ._riemann import RiemannSolution, riemann
 from ._steady import SteadyState, steady_state
 
-__all__ = ["SteadyState", "steady_state"]
+__all__ = ["ErrorNorms", "RiemannSolution", "SteadyState", "error", "riemann", "steady_state"]

@@ -87,6 +87,7 @@ class SteadyState:
     """
 
     valid_until = math.inf
+    steady = True
 
     def __init__(self, physics: Physics, volumes: np.ndarray):
         self.physics = physics
@@ -98,6 +99,13 @@ class SteadyState:
             self.volume_residual = 0.0
         else:
             self._profile, self._present, self.volume_residual = _shoot(physics, self.volumes)
+
+    def incompatibility(self, scene) -> str | None:
+        """Why a run of ``scene`` cannot be compared with this steady state, or None."""
+        gap = np.max(np.abs(class_volumes(scene) - self.volumes) / np.maximum(self.volumes, 1e-300))
+        if gap > 1e-12:
+            return f"its initial class volumes differ from the steady state's (relative {gap:.3g})"
+        return None
 
     # -- point values and cell averages --------------------------------------------
     def phi(self, z, t=None) -> np.ndarray:

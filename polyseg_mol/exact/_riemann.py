@@ -1,0 +1,189 @@
+"""Exact Riemann solutions of the bimixture under uniform shear without diffusion.
+
+With discrete sizes ``s_a < s_b``, equal densities, ``gammadot = K`` and
+``D = 0``, eq. 3.2 for ``Phi = Phi_a`` is the scalar conservation law
+
+    Phi_t + f(Phi)_z = 0,   f(Phi) = C (s_a - s_b) Phi (1 - Phi) / sbar,   sbar = s_b + (s_a - s_b) Phi.
+
+``f'(Phi) = C (s_a s_b / sbar^2 - 1)`` and ``f'' = 2 C (s_b - s_a) s_a s_b / sbar^3 > 0``:
+the flux is convex.  For two states ``lower`` (below ``z0``) and ``upper``
+(above), the self-similar solution ``Phi((z - z0) / t)`` is Osher's (1984)
+
+    Phi(xi) = argmin  over [lower, upper] of f(u) - xi u   when lower <= upper,
+              argmax  over [upper, lower] of f(u) - xi u   when lower >  upper,
+
+which for a convex flux is a rarefaction fan ``Phi = (f')^{-1}(xi)``
+(``sbar = sqrt(s_a s_b / (1 + xi / C))``) between the states' speeds, or a
+shock at the Rankine-Hugoniot speed.  It holds until the first wave reaches
+a wall (:attr:`RiemannSolution.valid_until`).  As ``s_a -> s_b`` the flux
+becomes Gray & Thornton's (2005) ``-q Phi (1 - Phi)``, ``q = C (s_b - s_a) / s_b``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._errors import SceneError
+from .._mixture import initial_phi
+from ._steady import Physics
+
+
+class RiemannSolution:
+    """The exact solution of a two-state bimixture problem, until a wave reaches a wall.
+
+    Parameters
+    ----------
+    physics : Physics
+    lower, upper : float
+        ``Phi_a`` below and above ``z0``.
+    z0 : float
+        Height of the initial discontinuity.
+
+    Attributes
+    ----------
+    valid_until : float
+        Time at which the first wave reaches a wall (inf if none moves).
+    waves : tuple of float
+        Speeds of the fan's edges, or of the shock.
+    """
+
+    def __init__(self, physics: Physics, lower: float, upper: float, z0: float):
+        self.physics = physics
+        self.lower, self.upper, self.z0 = float(lower), float(upper), float(z0)
+        self.name = "Riemann problem"
+        sa, sb = physics.s
+        self.sa, self.sb, self.C = sa, sb, physics.C
+        if self.lower == self.upper:
+            self.waves = ()
+        elif self.lower < self.upper:
+            self.waves = (self.speed(self.lower), self.speed(self.upper))
+        else:
+            self.waves = ((self.flux(self.lower) - self.flux(self.upper)) / (self.lower - self.upper),)
+        self.valid_until = min((self._wall_time(w) for w in self.waves), default=math.inf)
+
+    # -- the flux and its inverse speed ------------------------------------------------
+    def flux(self, u):
+        """``f(Phi_a)``."""
+        u = np.asarray(u, dtype=float)
+        return self.C * (self.sa - self.sb) * u * (1.0 - u) / (self.sb + (self.sa - self.sb) * u)
+
+    def speed(self, u):
+        """``f'(Phi_a)``."""
+        sbar = self.sb + (self.sa - self.sb) * np.asarray(u, dtype=float)
+        return self.C * (self.sa * self.sb / sbar**2 - 1.0)
+
+    def _fan(self, xi):
+        """``(f')^{-1}(xi)`` inside the fan."""
+        sbar = np.sqrt(self.sa * self.sb / (1.0 + xi / self.C))
+        return (sbar - self.sb) / (self.sa - self.sb)
+
+    def _fan_integral(self, xi):
+        """An antiderivative of :meth:`_fan` in ``xi``."""
+        root = 2.0 * self.C * np.sqrt(self.sa * self.sb * (1.0 + xi / self.C))
+        return (root - self.sb * xi) / (self.sa - self.sb)
+
+    def _wall_time(self, w):
+        if w < 0:
+            return self.z0 / -w
+        if w > 0:
+            return (1.0 - self.z0) / w
+        return math.inf
+
+    def incompatibility(self, scene) -> str | None:
+        """Why a run of ``scene`` cannot be compared with this solution, or None."""
+        return _initial_state_differs(self, scene)
+
+    # -- the solution ------------------------------------------------------------------
+    def similarity(self, xi) -> np.ndarray:
+        """``Phi_a`` as a function of ``xi = (z - z0) / t`` (Osher's formula)."""
+        xi = np.asarray(xi, dtype=float)
+        if not self.waves:
+            return np.full(xi.shape, self.lower)
+        if len(self.waves) == 1:
+            return np.where(xi < self.waves[0], self.lower, self.upper)
+        lo, hi = self.waves
+        return np.where(xi <= lo, self.lower, np.where(xi >= hi, self.upper, self._fan(np.clip(xi, lo, hi))))
+
+    def _similarity_integral(self, xi):
+        """``int^xi Phi_a(xi') dxi'`` (an antiderivative, continuous, exact)."""
+        if not self.waves:
+            return self.lower * xi
+        if len(self.waves) == 1:
+            w = self.waves[0]
+            return self.lower * np.minimum(xi, w) + self.upper * np.maximum(xi - w, 0.0)
+        lo, hi = self.waves
+        inside = self._fan_integral(np.clip(xi, lo, hi)) - self._fan_integral(lo)
+        return self.lower * np.minimum(xi, lo) + inside + self.upper * np.maximum(xi - hi, 0.0)
+
+    def _check_time(self, t):
+        if not 0.0 <= t <= self.valid_until:
+            raise ValueError(f"t: the Riemann solution holds for 0 <= t <= {self.valid_until:.6g} "
+                             f"(until its first wave reaches a wall), got {t}")
+
+    def phi(self, z, t) -> np.ndarray:
+        """Point values ``(Phi_a, Phi_b)`` at heights ``z`` and time ``t``, shape (len(z), 2)."""
+        self._check_time(t)
+        z = np.atleast_1d(np.asarray(z, dtype=float))
+        if t == 0:
+            a = np.where(z < self.z0, self.lower, self.upper)
+        else:
+            a = self.similarity((z - self.z0) / t)
+        return np.stack([a, 1.0 - a], axis=-1)
+
+    def cell_averages(self, nz: int, t) -> np.ndarray:
+        """Exact averages over ``nz`` equal cells at time ``t``, shape (nz, 2)."""
+        self._check_time(t)
+        faces = np.linspace(0.0, 1.0, nz + 1)
+        if t == 0:
+            covered = np.clip(np.minimum(faces[1:], self.z0) - faces[:-1], 0.0, None) * nz
+            a = self.lower * covered + self.upper * (1.0 - covered)
+        else:
+            a = np.diff(self._similarity_integral((faces - self.z0) / t)) * t * nz
+        return np.stack([a, 1.0 - a], axis=-1)
+
+
+def _initial_state_differs(reference, scene) -> str | None:
+    """A message when ``scene``'s initial cell averages are not the reference's at t = 0."""
+    gap = np.max(np.abs(initial_phi(scene) - reference.cell_averages(scene.nz, 0.0)))
+    if gap > 1e-12:
+        return f"its initial state differs from the {reference.name}'s at t = 0 by {gap:.3g}"
+    return None
+
+
+def riemann(scene) -> RiemannSolution:
+    """The exact Riemann solution of ``scene``: a uniform-shear bimixture with ``D = 0``.
+
+    The two states and the height of their interface are read from the
+    scene's initial state on its grid (e.g. ``mixture.kind = "layered"`` with
+    one interface), so the reference starts exactly where the run starts.
+
+    Raises
+    ------
+    SceneError
+        If the scene is not a bimixture of equal densities under uniform
+        shear without diffusion, or its initial state is not two constant
+        states.
+    """
+    physics = Physics.of(scene)
+    problems = []
+    if scene.sizes is None or len(scene.sizes) != 2:
+        problems.append("sizes.values must hold two discrete sizes")
+    if physics.rho is not None:
+        problems.append("physics.density must be equal for both sizes")
+    if scene.shear != "uniform":
+        problems.append('physics.shear must be "uniform"')
+    if scene.D != 0:
+        problems.append("physics.D must be 0")
+    if scene.C <= 0:
+        problems.append("physics.C must be positive")
+    if problems:
+        raise SceneError("Riemann solution: " + "; ".join(problems))
+    a = initial_phi(scene)[:, 0]
+    jumps = np.nonzero(np.diff(a))[0]
+    if jumps.size > 1:
+        raise SceneError("mixture: the Riemann solution needs two constant states, "
+                         f"the initial state changes at {jumps.size} faces")
+    z0 = 0.5 if jumps.size == 0 else (jumps[0] + 1) / scene.nz
+    return RiemannSolution(physics, a[0], a[-1], z0)
