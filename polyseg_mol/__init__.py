@@ -1,7 +1,7 @@
 """polyseg_mol: the polydisperse size-segregation model of Marks, Rognon & Einav (2012)
 solved by the method of lines."""
 
-from . import cache, exact
+from . import cache, exact, reductions
 from ._errors import SceneError, SolverError
 from ._grid import Grid, SizeClasses
 from ._integrators import METHODS
@@ -14,4 +14,4 @@ from ._solve import segregation_time, solve
 __version__ = "0.1.0"
 
 __all__ = ["LIMITERS", "METHODS", "Grid", "Layer", "Model", "Result", "Scene", "SceneError",
-           "SizeClasses", "SolverError", "builtin_scenes", "cache", "exact", "segregation_time", "solve"]
+           "SizeClasses", "SolverError", "builtin_scenes", "cache", "exact", "reductions", "segregation_time", "solve"]

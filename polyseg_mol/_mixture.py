@@ -41,6 +41,10 @@ def initial_phi(scene) -> np.ndarray:
     """
     grid = Grid(scene.nz)
     classes = size_classes(scene)
+    if scene.manufactured is not None:
+        from .exact._manufactured import Forcing
+
+        return Forcing.of(scene, classes).cell_averages(0.0)
     ns = classes.ns
     kind = scene.mixture
     field = {"fractions": "mixture.fractions", "layered": "mixture.layers",

@@ -79,6 +79,10 @@ class Model:
         ``(tan(theta) - mu_c) sqrt(3/2 cos(theta)) / k``, or 1.
     shear : {"bagnold", "uniform"}
         Shear-rate profile (:mod:`polyseg_mol._shear`).
+    forcing : Forcing or None
+        The source and wall fluxes of a manufactured scene
+        (:mod:`polyseg_mol.exact._manufactured`), the only time-dependent
+        part of a tendency; None for every other scene.
     programs : ProgramCache
         Compiled programs of this model (not part of its value).
     """
@@ -88,6 +92,7 @@ class Model:
     terms: tuple[Term, ...]
     shear_prefactor: float = 1.0
     shear: str = "bagnold"
+    forcing: object = None
     programs: ProgramCache = field(default_factory=ProgramCache, compare=False, repr=False)
 
     @classmethod
@@ -108,8 +113,13 @@ class Model:
         if scene.theta is not None:
             th = math.radians(scene.theta)
             prefactor = (math.tan(th) - scene.mu_c) * math.sqrt(1.5 * math.cos(th)) / scene.k
+        forcing = None
+        if scene.manufactured is not None:
+            from .exact._manufactured import Forcing
+
+            forcing = Forcing.of(scene, sizes)
         return _shared(cls(grid=grid, sizes=sizes, terms=tuple(terms), shear_prefactor=prefactor,
-                           shear=scene.shear))
+                           shear=scene.shear, forcing=forcing))
 
     # -- sizes and terms -------------------------------------------------------
     @property
@@ -156,18 +166,31 @@ class Model:
         return any(t.couples_sizes for t in self.terms)
 
     # -- the right-hand side -----------------------------------------------------
-    def tendency_and_rate(self, phi, xp, terms=None):
-        """``dphi/dt`` (nz, ns) of ``terms`` (default all) and the explicit step rate.
+    def tendency_and_rate(self, phi, xp, terms=None, t=None):
+        """``dphi/dt`` (nz, ns) of ``terms`` (default all) at time ``t`` and the explicit step rate.
 
         The rate is the sum of the terms' rates, e.g. ``max|v|/dz + 2D/dz^2``:
         an explicit step of size ``cfl / rate`` is stable.
         """
-        pairs = [t.flux_and_rate(phi, xp) for t in (self.terms if terms is None else terms)]
-        return self._divergence(phi, [f for f, _ in pairs], xp), sum((r for _, r in pairs), 0.0)
+        pairs = [term.flux_and_rate(phi, xp) for term in (self.terms if terms is None else terms)]
+        return self._forced(self._divergence(phi, [f for f, _ in pairs], xp), terms, t), sum(
+            (r for _, r in pairs), 0.0)
 
-    def tendency(self, phi, xp=np, terms=None):
-        """``dphi/dt`` of shape (nz, ns): the one right-hand side of eq. 3.2."""
-        return self._divergence(phi, [t.flux(phi, xp) for t in (self.terms if terms is None else terms)], xp)
+    def tendency(self, phi, xp=np, terms=None, t=None):
+        """``dphi/dt`` of shape (nz, ns) at time ``t``: the one right-hand side of eq. 3.2.
+
+        ``t`` matters only for a manufactured scene's forcing (numpy only),
+        which is added when all terms are asked for (``terms=None``).
+        """
+        fluxes = [term.flux(phi, xp) for term in (self.terms if terms is None else terms)]
+        return self._forced(self._divergence(phi, fluxes, xp), terms, t)
+
+    def _forced(self, dphi, terms, t):
+        if self.forcing is None or terms is not None:
+            return dphi
+        if t is None:
+            raise ValueError("t: a manufactured scene's tendency depends on time; pass t")
+        return dphi + self.forcing.tendency(t)
 
     def decoupled_tendency(self, phi, at, xp):
         """The tendency with the coupling between sizes frozen at the state ``at``."""
@@ -179,9 +202,13 @@ class Model:
         return divergence(sum(fluxes[1:], fluxes[0]), self.grid.dz, xp)
 
     def flat_rhs(self, xp=np):
-        """``f(y)`` on the flat state ``y`` (z-major, ``k = i*ns + j``)."""
+        """``f(y)`` on the flat state ``y`` (z-major, ``k = i*ns + j``), without forcing."""
         shape = (self.nz, self.ns)
-        return lambda y: self.tendency(xp.reshape(y, shape), xp).reshape(-1)
+        return lambda y: self.tendency(xp.reshape(y, shape), xp, self.terms).reshape(-1)
+
+    def flat_tendency(self, y, t=None):
+        """The numpy tendency of the flat state ``y`` at time ``t``, flat."""
+        return self.tendency(y.reshape(self.nz, self.ns), np, t=t).reshape(-1)
 
     # -- cell diagnostics (numpy) -------------------------------------------
     def mean_size(self, phi: np.ndarray) -> np.ndarray:

@@ -84,10 +84,17 @@ class Result:
 
     @property
     def mass_error(self) -> np.ndarray:
-        """Largest relative change of a class's volume since t = 0, shape (nt,)."""
+        """Largest relative change of a class's volume since t = 0, shape (nt,).
+
+        For a manufactured scene, the change beyond what its sources and wall
+        fluxes put in (``Forcing.volume_change`` in :mod:`polyseg_mol.exact._manufactured`).
+        """
         m = self.mass
+        expected = m[0]
+        if self.model.forcing is not None:
+            expected = m[0] + self.model.forcing.volume_change(self.t) * self.weights
         scale = np.where(m[0] > 0, m[0], m[0].sum())
-        return np.max(np.abs(m - m[0]) / scale, axis=-1)
+        return np.max(np.abs(m - expected) / scale, axis=-1)
 
     @property
     def partition_error(self) -> np.ndarray:
@@ -97,7 +104,7 @@ class Result:
     @property
     def steady_criterion(self) -> np.ndarray:
         """``int int |dphi/dt| dz ds`` at each output time, from the RHS, shape (nt,)."""
-        rates = np.stack([self.model.tendency(p, np) for p in self.phi])
+        rates = np.stack([self.model.tendency(p, np, t=t) for p, t in zip(self.phi, self.t, strict=True)])
         return steady_criterion(self.model, rates)
 
     def to_xarray(self):

@@ -98,6 +98,10 @@ class Scene:
     flux : {"consistent", "paper"}
         Face flux: ``consistent`` keeps the partition of unity to round-off;
         ``paper`` upwinds each size on its own as in the paper's scheme.
+    manufactured : str, optional
+        A manufactured solution of :mod:`polyseg_mol.exact`
+        (``verification.manufactured``): the run starts from it and carries
+        the source and wall fluxes that make it exact; ``mixture`` is left unset.
     """
 
     name: str = "scene"
@@ -123,6 +127,7 @@ class Scene:
     outputs: tuple[float, ...] | None = None
     limiter: str = "superbee"
     flux: str = "consistent"
+    manufactured: str | None = None
 
     def __post_init__(self):
         set_ = lambda f, v: object.__setattr__(self, f, v)  # noqa: E731
@@ -171,6 +176,12 @@ class Scene:
         set_("outputs", out)
         set_("limiter", _choice("limiter", self.limiter, tuple(LIMITERS)))
         set_("flux", _choice("flux", self.flux, FLUXES))
+        if self.manufactured is not None:
+            from .exact._manufactured import SOLUTIONS
+
+            set_("manufactured", _choice("manufactured", self.manufactured, tuple(SOLUTIONS)))
+            if self.mixture != "uniform":
+                raise _fail("mixture", "a manufactured scene starts from its solution; leave mixture.kind unset")
         # Build the initial condition once so that a bad mixture fails here.
         from ._mixture import initial_phi
 
@@ -307,7 +318,7 @@ class Scene:
                 continue
             if not isinstance(body, Mapping):
                 raise SceneError(f"{sec}: unknown top-level key or not a table; sections are "
-                                 "grid, sizes, mixture, physics, time, numerics")
+                                 "grid, sizes, mixture, physics, time, numerics, verification")
             for key, value in body.items():
                 field = lookup.get((sec, key))
                 if field is None:

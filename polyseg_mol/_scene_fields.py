@@ -33,6 +33,7 @@ _PATHS: dict[str, tuple[str | None, str]] = {
     "outputs": ("time", "outputs"),
     "limiter": ("numerics", "limiter"),
     "flux": ("numerics", "flux"),
+    "manufactured": ("verification", "manufactured"),
 }
 _DOTTED = {f"{sec}.{key}" if sec else key: field for field, (sec, key) in _PATHS.items()}
 _BIN_FIELDS = ("s_min", "s_max", "ns")

@@ -89,6 +89,8 @@ def solve(scene, method: str = "tvd", t_eval=None, rtol=None, atol=None, *,
             options[name] = value
     if steady_tol is not None:
         steady_tol = _check_positive("steady_tol", steady_tol)
+        if scene.manufactured is not None:
+            raise ValueError("steady_tol: a manufactured scene is driven by its source and has no steady state")
     if progress is not None and not callable(progress):
         raise ValueError(f"progress: must be callable as progress(t), got {progress!r}")
     model, phi0 = model_and_initial_state(scene)

@@ -144,7 +144,8 @@ def test_auto_backend_switches_on_the_number_of_unknowns():
 
     from polyseg_mol._integrators._backend import JAX_FROM_UNKNOWNS, resolve
 
-    small, large = SimpleNamespace(n_unknowns=JAX_FROM_UNKNOWNS - 1), SimpleNamespace(n_unknowns=JAX_FROM_UNKNOWNS)
+    small = SimpleNamespace(n_unknowns=JAX_FROM_UNKNOWNS - 1, forcing=None)
+    large = SimpleNamespace(n_unknowns=JAX_FROM_UNKNOWNS, forcing=None)
     assert (resolve(small, "auto"), resolve(large, "auto")) == ("numpy", "jax")
     assert (resolve(large, "numpy"), resolve(small, "jax")) == ("numpy", "jax")
 

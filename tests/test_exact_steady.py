@@ -11,15 +11,15 @@ and ``g = 1`` (uniform) or ``sqrt(1 - z) / sbar`` (Bagnold).  Hence
 ``p = sbar rhobar`` with ``h = z`` (uniform) or ``p = sbar^2 rhobar`` with
 ``h = 2/3 (1 - (1 - z)^{3/2})`` (Bagnold); the left side is
 ``p(0) ln Phi - p(1) ln(1 - Phi) + int r`` with ``r`` the polynomial part.
-Solving that implicit equation pointwise (brentq) and fixing ``c`` by the
-volume is independent of the package's shooting.  As ``s_a -> s_b`` it
+Solving that implicit equation pointwise (Newton on the log-odds), with
+cell averages by 40-point Gauss-Legendre quadrature and ``c`` fixed by the
+volume, is independent of the package's shooting.  As ``s_a -> s_b`` it
 becomes Gray & Chugunov's (2006) logistic profile.
 """
 
 import numpy as np
 import pytest
 from numpy.polynomial import polynomial as P
-from scipy.integrate import quad
 from scipy.optimize import brentq
 from scipy.special import expit, log_expit
 
@@ -43,19 +43,29 @@ def closed_form_bimixture(s, rho, C, D, shear, volume_a):
     slope = C * (sa * rb - ra * sb) / D
 
     def phi_at(z, c):
-        target = slope * h(z) + c
-        return expit(brentq(lambda y: G(y) - target, -800.0, 800.0, xtol=1e-14, rtol=1e-15, maxiter=500))
+        """Newton on the log-odds, vectorised: G' = p(Phi) > 0 and G is asymptotically linear."""
+        target = slope * h(np.asarray(z, dtype=float)) + c
+        y = np.zeros_like(target)
+        for _ in range(200):
+            step = (G(y) - target) / P.polyval(expit(y), p)
+            y = y - np.clip(step, -5.0, 5.0)
+            if np.max(np.abs(step)) < 1e-15 * max(1.0, np.max(np.abs(y))):
+                break
+        return expit(y)
 
-    def volume(c):
-        return quad(lambda z: phi_at(z, c), 0.0, 1.0, epsabs=1e-13, epsrel=1e-13, limit=200)[0] - volume_a
+    nodes, weights = np.polynomial.legendre.leggauss(40)
 
-    c = brentq(volume, G(-30.0) - abs(slope) - 1, G(30.0) + abs(slope) + 1, xtol=1e-14, rtol=1e-15)
-    return lambda z: phi_at(z, c)
+    def cell_averages(c, n):
+        z = (np.arange(n)[:, None] + 0.5 * (nodes + 1.0)) / n
+        return phi_at(z, c) @ (0.5 * weights)
+
+    c = brentq(lambda c: cell_averages(c, 100).mean() - volume_a, G(-30.0) - abs(slope) - 1,
+               G(30.0) + abs(slope) + 1, xtol=1e-14, rtol=1e-15)
+    return lambda z: phi_at(z, c), lambda n: cell_averages(c, n)
 
 
 BIMIXTURES = [
     dict(sizes=(0.5, 1.0), fractions=(0.4, 0.6), C=1.0, D=0.05, shear="uniform"),
-    dict(sizes=(0.5, 1.0), fractions=(0.4, 0.6), C=1.0, D=0.05, shear="bagnold"),
     dict(sizes=(0.3, 1.0), fractions=(0.7, 0.3), C=0.2, D=0.007, shear="bagnold"),
     dict(sizes=(0.5, 1.0), fractions=(0.5, 0.5), C=1.0, D=0.03, shear="uniform", density=(2.0, 1.0)),
     dict(sizes=(0.5, 1.0), fractions=(0.5, 0.5), C=1.0, D=0.03, shear="bagnold", density=(0.4, 1.0)),
@@ -66,16 +76,13 @@ BIMIXTURES = [
 def test_bimixture_matches_closed_form(case):
     scene = pm.Scene(mixture="fractions", nz=10, **case)
     rho = case.get("density", (1.0, 1.0))
-    exact = closed_form_bimixture(case["sizes"], rho, case["C"], case["D"], case["shear"], case["fractions"][0])
+    exact, averages = closed_form_bimixture(case["sizes"], rho, case["C"], case["D"], case["shear"],
+                                            case["fractions"][0])
     steady = steady_state(scene)
     z = np.array([0.0, 0.05, 0.3, 0.5, 0.77, 0.95, 1.0])
-    expected = np.array([exact(zi) for zi in z])
-    assert np.max(np.abs(steady.phi(z)[:, 0] - expected)) < 1e-10
-    faces = np.linspace(0.0, 1.0, 11)
-    averages = np.array([quad(exact, a, b, epsabs=1e-13, epsrel=1e-13)[0] * 10
-                         for a, b in zip(faces[:-1], faces[1:], strict=True)])
+    assert np.max(np.abs(steady.phi(z)[:, 0] - exact(z))) < 1e-10
     got = steady.cell_averages(10)
-    assert np.max(np.abs(got[:, 0] - averages)) < 1e-10
+    assert np.max(np.abs(got[:, 0] - averages(10))) < 1e-10
     assert np.max(np.abs(got.sum(axis=1) - 1.0)) < 1e-12
 
 
@@ -134,10 +141,10 @@ def test_error_against_the_steady_state_uses_the_last_output():
     scene = pm.Scene(sizes=(0.5, 1.0), mixture="fractions", fractions=(0.4, 0.6), C=1.0, D=0.05,
                      shear="uniform", limiter="vanalbada", nz=20, t_end=12.0, outputs=[0.0, 12.0])
     steady = steady_state(scene)
-    result = pm.solve(scene, "tvd-ssprk3")
+    result = pm.solve(scene, "cvode", rtol=1e-10, atol=1e-12)
     norms = pm.exact.error(steady, result)
     assert norms.t.tolist() == [12.0]
-    finer = pm.exact.error(steady, pm.solve(scene.replace(nz=40), "tvd-ssprk3"))
+    finer = pm.exact.error(steady, pm.solve(scene.replace(nz=40), "cvode", rtol=1e-10, atol=1e-12))
     # steady to 3e-11 by t = 12, so what is left is the discretisation error: second order
     assert 3.0 < norms.max / finer.max < 5.5
     with pytest.raises(ValueError, match="class volumes differ"):

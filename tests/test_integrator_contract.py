@@ -116,9 +116,9 @@ class _CountingBDF(ScipyBDF):
 
     calls = 0
 
-    def rhs(self, y):
+    def rhs(self, y, t=None):
         type(self).calls += 1
-        return super().rhs(y)
+        return super().rhs(y, t)
 
 
 @pytest.mark.parametrize("steady_tol", [None, 0.05])

@@ -13,8 +13,6 @@ gives the measurements behind the switch.
 
 from __future__ import annotations
 
-import numpy as np
-
 from .._jax import compiled
 from ._options import Choice
 
@@ -31,17 +29,22 @@ def backend_option() -> Choice:
 
 
 def resolve(model, requested: str) -> str:
-    """``"numpy"`` or ``"jax"`` for ``model``, given the ``backend`` option."""
+    """``"numpy"`` or ``"jax"`` for ``model``, given the ``backend`` option.
+
+    A manufactured scene's forcing is evaluated with numpy, so ``auto`` picks numpy for it.
+    """
     if requested != "auto":
         return requested
+    if model.forcing is not None:
+        return "numpy"
     return "jax" if model.n_unknowns >= JAX_FROM_UNKNOWNS else "numpy"
 
 
 def rhs_function(model, backend: str, run, y0):
-    """The flat RHS ``f(y)`` on ``backend``; compiling it counts as the run's compile time."""
+    """The flat RHS ``f(y, t)`` on ``backend``; compiling it counts as the run's compile time."""
     if backend == "numpy":
-        return model.flat_rhs(np)
+        return model.flat_tendency
     run.jax()
     f = compiled(model)
     run.warm("rhs", f, y0)
-    return f
+    return lambda y, t=None: f(y)

@@ -68,6 +68,8 @@ class Integrator(abc.ABC):
     options: ClassVar[tuple[Option, ...]] = ()
     #: array library of the RHS, "numpy" or "jax" (set in ``start`` where an option picks it)
     backend: ClassVar[str] = "numpy"
+    #: True when the method passes the time to a numpy RHS, as a manufactured scene's forcing needs
+    takes_forcing: ClassVar[bool] = False
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -84,7 +86,7 @@ class Integrator(abc.ABC):
                              f"allowed options: {', '.join(declared) or 'none'}")
         self.settings = {name: o.default for name, o in declared.items()}
         self.settings.update({k: declared[k].validate(v, self.name) for k, v in options.items()})
-        reason = self.unsupported(model, self.settings)
+        reason = self.unsupported(model, self.settings) or self._forcing_unsupported(model)
         if reason:
             raise ValueError(f"method {self.name!r} cannot solve this model: {reason}")
         self.model = model
@@ -101,6 +103,13 @@ class Integrator(abc.ABC):
     def unsupported(cls, model, settings) -> str | None:
         """Why this method cannot serve ``model`` with ``settings``, or None."""
         return None
+
+    def _forcing_unsupported(self, model) -> str | None:
+        if model.forcing is None or (self.takes_forcing and self.settings.get("backend") != "jax"):
+            return None
+        takers = [name for name, cls in METHODS.items() if cls.takes_forcing]
+        return ("a manufactured scene's source depends on time and this method evaluates an autonomous "
+                f"RHS{' on jax' if self.takes_forcing else ''}; use one of {', '.join(takers)} (numpy backend)")
 
     def integrate(self, phi0, t_eval, t_end, *, steady_tol=None, progress=None):
         """Integrate from 0 to ``t_end``; a :class:`._loop.RawSolution`."""
@@ -124,9 +133,9 @@ class Integrator(abc.ABC):
     def state_at(self, t) -> np.ndarray:
         """The flat state at ``t`` in ``[self.t_old, self.t]`` or at an output time landed on."""
 
-    def rhs(self, y) -> np.ndarray:
-        """The flat RHS as numpy (counted by the loop)."""
-        return self.model.tendency(y.reshape(self.shape), np).reshape(-1)
+    def rhs(self, y, t=None) -> np.ndarray:
+        """The flat RHS at time ``t`` as numpy (counted by the loop)."""
+        return self.model.flat_tendency(y, t)
 
     def criterion(self) -> float:
         """``int int |dphi/dt| dz ds`` at ``self.y``."""

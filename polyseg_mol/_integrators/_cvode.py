@@ -34,8 +34,10 @@ class CVODE(SundialsIntegrator):
     options = (*tolerances(), Choice("lmm", "BDF", "linear multistep family", choices=("BDF", "Adams")),
                max_steps(1_000_000), backend_option())
 
-    def rhs(self, y):
-        return np.asarray(self._f(y))
+    takes_forcing = True
+
+    def rhs(self, y, t=None):
+        return np.asarray(self._f(y, t))
 
     def start(self, y0, t_eval, t_end, steady_tol, run):
         sun = run.imported("sksundae")
@@ -45,7 +47,7 @@ class CVODE(SundialsIntegrator):
 
         def rhsfn(t, y, yp):
             stats["rhs_evals"] += 1
-            yp[:] = self._f(y)
+            yp[:] = self._f(y, t)
 
         lin = self.linear_solver
         self.count_solver_jacobians = lin.solver_counts_jacobians
@@ -59,7 +61,7 @@ class CVODE(SundialsIntegrator):
 CVODEBand = define(CVODE, "cvode", "SUNDIALS CVODE BDF, banded difference-quotient Jacobian",
                    linear_solver=BandDQ())
 CVODESparse = define(CVODE, "cvode-sparse", "SUNDIALS CVODE BDF, exact coloured-AD Jacobian, sparse LU "
-                     "(SuperLU_MT)", linear_solver=SparseExact(),
+                     "(SuperLU_MT)", linear_solver=SparseExact(), takes_forcing=False,
                      options=tuple(o for o in CVODE.options if o.name != "backend"))
 CVODEGMRES = define(CVODE, "cvode-gmres", "SUNDIALS CVODE BDF, GMRES with Jacobian-vector products and "
                     "a per-size banded preconditioner", linear_solver=PreconditionedGMRES(),

@@ -61,18 +61,18 @@ class SparseExact(LinearSolver):
 
 
 def difference_quotient(f):
-    """``J v ~ (f(y + sigma v) - f(y)) / sigma`` from ``fy = f(y)``: one RHS call.
+    """``J v ~ (f(y + sigma v, t) - f(y, t)) / sigma`` from ``fy = f(y, t)``: one RHS call.
 
     ``sigma = sqrt(eps) (1 + |y|) / |v|`` (2-norms) perturbs ``y`` by a
     relative ``sqrt(eps)``, which balances truncation and round-off for a
     smooth ``f``.
     """
-    def jv(y, fy, v):
+    def jv(y, fy, v, t):
         norm_v = np.linalg.norm(v)
         if norm_v == 0.0:
             return np.zeros_like(v)
         sigma = ROOT_EPS * (1.0 + np.linalg.norm(y)) / norm_v
-        return (f(y + sigma * v) - fy) / sigma
+        return (f(y + sigma * v, t) - fy) / sigma
 
     return jv
 
@@ -95,12 +95,12 @@ class PreconditionedGMRES(LinearSolver):
                 stats["linear_solves"] += 1
                 Jv[:] = np.asarray(jvp(y, v))
         else:
-            jv = difference_quotient(model.flat_rhs(np))
+            jv = difference_quotient(model.flat_tendency)
 
             def jvsolve(t, y, yp, v, Jv):
                 stats["linear_solves"] += 1
                 stats["rhs_evals"] += 1
-                Jv[:] = jv(y, yp, v)
+                Jv[:] = jv(y, yp, v, t)
 
         def psetup(t, y, yp, jok, jnew, gamma):
             if not jok:  # otherwise the stored J_sep is refactored with the new gamma

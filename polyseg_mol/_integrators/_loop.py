@@ -82,10 +82,10 @@ class Run:
         for key in ("cache_hits", "cache_misses"):
             stats[key] = CACHE_EVENTS[key] - self._cache_events[key]
 
-    def rhs(self, y):
-        """The integrator's numpy RHS, counted in ``rhs_evals``."""
+    def rhs(self, y, t=None):
+        """The integrator's numpy RHS at time ``t``, counted in ``rhs_evals``."""
         self.stats["rhs_evals"] += 1
-        return self._stepper.rhs(y)
+        return self._stepper.rhs(y, t)
 
     def jax(self):
         """``(jax, jax.numpy)``; importing them the first time counts as ``compile_time``."""

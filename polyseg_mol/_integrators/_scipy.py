@@ -38,8 +38,10 @@ class ScipyIntegrator(Integrator):
     adaptive = True
     options = (*tolerances(), max_steps(1_000_000), backend_option())
 
-    def rhs(self, y):
-        return np.asarray(self._f(y))
+    takes_forcing = True
+
+    def rhs(self, y, t=None):
+        return np.asarray(self._f(y, t))
 
     def jacobian_structure(self) -> dict:
         if self.banded:
@@ -52,7 +54,7 @@ class ScipyIntegrator(Integrator):
         self.backend = resolve(self.model, self.settings["backend"])
         self._f = rhs_function(self.model, self.backend, run, y0)
         cls = getattr(integrate, self.solver_class)
-        self.solver = cls(lambda t, y: run.rhs(y), 0.0, y0, t_end, rtol=self.settings["rtol"],
+        self.solver = cls(lambda t, y: run.rhs(y, t), 0.0, y0, t_end, rtol=self.settings["rtol"],
                           atol=self.settings["atol"], **self.jacobian_structure())
         self.y = y0
         self._dense = None

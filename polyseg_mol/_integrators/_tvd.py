@@ -24,10 +24,11 @@ from .._diagnostics import crossing_time, steady_criterion
 from ._base import Integrator, define
 from ._options import Real, max_steps
 
-# Shu-Osher form: stage k is a * phi_n + b * (u + dt L(u)) with u the last stage.
+# Shu-Osher form: stage k is a * phi_n + b * (u + dt L(u)) with u the last stage, whose L is
+# taken at t + c dt (the abscissae c matter only for a manufactured scene's forcing).
 EULER = ((),)
-SSPRK2 = ((), (0.5, 0.5))
-SSPRK3 = ((), (0.75, 0.25), (1.0 / 3.0, 2.0 / 3.0))
+SSPRK2 = ((), (0.5, 0.5, 1.0))
+SSPRK3 = ((), (0.75, 0.25, 1.0), (1.0 / 3.0, 2.0 / 3.0, 0.5))
 
 TVD_OPTIONS = (Real("cfl", 0.4, "fraction of the stable explicit step", low=0.0, high=1.0, closed_high=True),
                max_steps(10_000_000))
@@ -46,17 +47,18 @@ class ExplicitTVD(Integrator):
 
     stages: ClassVar[tuple]
     options = TVD_OPTIONS
+    takes_forcing = True
 
     def start(self, y0, t_eval, t_end, steady_tol, run):
         self.phi = self.prev_phi = y0.reshape(self.shape).copy()
         self.y = self.phi.reshape(-1)
-        self.dphi, self.rate = self._tendency(self.phi)
+        self.dphi, self.rate = self._tendency(self.phi, 0.0)
         self.steady = steady_tol is not None
         self.crit = self.crit_old = self._criterion(self.dphi)
 
-    def _tendency(self, u):
+    def _tendency(self, u, t):
         self.run.stats["rhs_evals"] += 1
-        return self.model.tendency_and_rate(u, np)
+        return self.model.tendency_and_rate(u, np, t=t)
 
     def _criterion(self, dphi):
         return float(steady_criterion(self.model, dphi)) if self.steady else math.nan
@@ -72,12 +74,12 @@ class ExplicitTVD(Integrator):
     def advance(self, t_next, budget):
         dt, t_new = self.step_size(t_next)
         u = self.phi + dt * self.dphi
-        for a, b in self.stages[1:]:
-            du, _ = self._tendency(u)
+        for a, b, c in self.stages[1:]:
+            du, _ = self._tendency(u, self.t + c * dt)
             u = a * self.phi + b * (u + dt * du)
         self.prev_phi, self.phi, self.y = self.phi, u, u.reshape(-1)
         self.t_old, self.t = self.t, t_new
-        self.dphi, self.rate = self._tendency(u)
+        self.dphi, self.rate = self._tendency(u, t_new)
         self.crit_old, self.crit = self.crit, self._criterion(self.dphi)
         return 1
 

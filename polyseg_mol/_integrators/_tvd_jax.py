@@ -40,7 +40,7 @@ def _build(model, stages, has_steady):
 
     def step(phi, dphi, dt):
         u = phi + dt * dphi
-        for a, b in stages[1:]:
+        for a, b, _ in stages[1:]:
             du, _, _ = L(u)
             u = a * phi + b * (u + dt * du)
         return u
@@ -81,6 +81,7 @@ class CompiledTVD(ExplicitTVD):
     """
 
     backend = "jax"
+    takes_forcing = False
 
     def start(self, y0, t_eval, t_end, steady_tol, run):
         jax, jnp = run.jax()

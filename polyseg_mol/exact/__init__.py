@@ -6,7 +6,9 @@ compares one with a :class:`~polyseg_mol.Result` in the L1, L2 and max norms
 """
 
 from ._error import ErrorNorms, error
+from ._manufactured import SOLUTIONS, ManufacturedSolution, manufactured
 from ._riemann import RiemannSolution, riemann
 from ._steady import SteadyState, steady_state
 
-__all__ = ["ErrorNorms", "RiemannSolution", "SteadyState", "error", "riemann", "steady_state"]
+__all__ = ["SOLUTIONS", "ErrorNorms", "ManufacturedSolution", "RiemannSolution", "SteadyState", "error",
+           "manufactured", "riemann", "steady_state"]

@@ -265,10 +265,11 @@ def _layered_guess(physics: Physics, volumes):
     layer = np.minimum(np.searchsorted(tops, z, side="right"), ns - 1)
     cls = order[layer]
     rho = np.ones(ns) if physics.rho is None else physics.rho
-    rates = np.array([_potentials(physics, zi, physics.s[c], rho[c])[:2] for zi, c in zip(z, cls, strict=True)])
+    sbar = physics.s[cls]
+    g = np.sqrt(1.0 - z) / sbar if physics.shear == "bagnold" else np.ones_like(z)
     from scipy.integrate import cumulative_trapezoid
 
-    P, Q = (cumulative_trapezoid(rates[:, k], z, initial=0.0) for k in (0, 1))
+    P, Q = (cumulative_trapezoid(rate, z, initial=0.0) for rate in (g / sbar, g / rho[cls]))
     lam = physics.C / physics.D
     b = np.zeros(ns)
     for below, above, top in zip(order[:-1], order[1:], tops[:-1], strict=True):
@@ -279,10 +280,13 @@ def _layered_guess(physics: Physics, volumes):
 
 
 def _solve_base(physics: Physics, volumes, guess):
-    """Powell's hybrid method on the volume misfit in ``b[1:]`` (``b[0] = 0``), exact Jacobian.
+    """``b`` (with ``b[0] = 0``) that gives every class its volume.
 
-    The class with the largest volume is left out of the equations: the
-    partition of unity fixes its volume once the others are right.
+    Newton's method with backtracking and the exact Jacobian, first with the
+    ODE at ``rtol = 1e-9`` down to a misfit of 1e-7, then at ``ODE_RTOL``;
+    Powell's hybrid method (scipy's ``hybr``) where it stalls.  The class
+    with the largest volume is left out of the equations: the partition of
+    unity fixes its volume once the others are right.
     """
     from scipy.optimize import root
 
@@ -291,11 +295,11 @@ def _solve_base(physics: Physics, volumes, guess):
     rows = np.arange(ns) != implied
     end_point = np.array([0.0, 1.0])
 
-    def fun(x):
+    def fun(x, rtol=ODE_RTOL):
         b = np.concatenate([[0.0], x])
         try:
             with np.errstate(over="raise", invalid="raise", divide="raise"):
-                end = _Profile(physics, b).integrate(end_point, sensitivities=True)[-1]
+                end = _Profile(physics, b).integrate(end_point, sensitivities=True, rtol=rtol)[-1]
         except (FloatingPointError, RuntimeError):
             return np.full(ns - 1, 1e3), np.eye(ns - 1)
         running = end[2: 2 + ns]
@@ -306,20 +310,22 @@ def _solve_base(physics: Physics, volumes, guess):
         return F[rows], jac[rows][:, 1:]
 
     x = guess[1:]
-    F, J = fun(x)
-    for _ in range(NEWTON_STEPS):  # Newton with backtracking; Powell's hybrid method if it stalls
-        if np.max(np.abs(F)) < VOLUME_TOL / 100:
-            return np.concatenate([[0.0], x])
-        step = np.linalg.solve(J, -F) if np.all(np.isfinite(J)) else -F
-        for alpha in 0.5 ** np.arange(12):
-            trial = fun(x + alpha * step)
-            if np.linalg.norm(trial[0]) < np.linalg.norm(F):
+    for rtol, target in ((1e-9, 1e-7), (ODE_RTOL, VOLUME_TOL / 100)):
+        F, J = fun(x, rtol)
+        for _ in range(NEWTON_STEPS):
+            if np.max(np.abs(F)) < target:
                 break
-        else:
-            break
-        x, (F, J) = x + alpha * step, trial
-    sol = root(fun, x, jac=True, method="hybr", options={"xtol": 1e-15})
-    return np.concatenate([[0.0], sol.x])
+            step = np.linalg.solve(J, -F) if np.all(np.isfinite(J)) else -F
+            for alpha in 0.5 ** np.arange(12):
+                trial = fun(x + alpha * step, rtol)
+                if np.linalg.norm(trial[0]) < np.linalg.norm(F):
+                    break
+            else:
+                break
+            x, (F, J) = x + alpha * step, trial
+    if not np.max(np.abs(F)) < VOLUME_TOL / 100:
+        x = root(fun, x, jac=True, method="hybr", options={"xtol": 1e-15}).x
+    return np.concatenate([[0.0], x])
 
 
 def _volume_residual(profile: _Profile, volumes) -> float:
