@@ -35,6 +35,9 @@ class Result:
         ``"numpy"`` or ``"jax"``: the array library that evaluated the RHS.
     compile_times : dict
         ``compile_time`` by program, e.g. ``{"import jax": 2.1, "rhs": 0.3}``.
+    closest_steady : tuple of float or None
+        ``(criterion, t)``: the smallest steady criterion seen at a step's end
+        and when, for a run asked to stop at a steady state that never met it.
     """
 
     scene: object
@@ -46,6 +49,7 @@ class Result:
     t_steady: float | None = None
     backend: str = "numpy"
     compile_times: dict | None = None
+    closest_steady: tuple[float, float] | None = None
 
     @property
     def z(self) -> np.ndarray:

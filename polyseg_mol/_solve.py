@@ -102,7 +102,7 @@ def solve(scene, method: str = "tvd", t_eval=None, rtol=None, atol=None, *,
              for k, v in raw.stats.items()}
     return Result(scene=scene, model=model, method=method, t=raw.t, phi=phi,
                   stats=stats, t_steady=raw.t_steady, backend=raw.backend,
-                  compile_times=dict(raw.compile_times))
+                  compile_times=dict(raw.compile_times), closest_steady=raw.closest_steady)
 
 
 def segregation_time(scene_or_result, tol: float = 0.01, *, method: str = "tvd", **options) -> float:
@@ -124,13 +124,37 @@ def segregation_time(scene_or_result, tol: float = 0.01, *, method: str = "tvd",
     Returns
     -------
     float
-        The time, or nan if the criterion is not met by ``t_end``.
+        The time, or nan if the criterion is not met by ``t_end``; a
+        :class:`SteadyStateNotReached` warning then gives the smallest value
+        the criterion took and when.
     """
     tol = _check_positive("tol", tol)
     if isinstance(scene_or_result, Result):
         from ._diagnostics import crossing_time
 
         r = scene_or_result
-        return crossing_time(r.t, r.steady_criterion, tol)
-    result = solve(_check_scene(scene_or_result), method=method, t_eval=[0.0], steady_tol=tol, **options)
-    return math.nan if result.t_steady is None else float(result.t_steady)
+        values = r.steady_criterion
+        t = crossing_time(r.t, values, tol)
+        if math.isnan(t):
+            k = int(np.argmin(values))
+            _not_reached(tol, float(r.t[-1]), float(values[k]), float(r.t[k]), "at the outputs")
+        return t
+    scene = _check_scene(scene_or_result)
+    result = solve(scene, method=method, t_eval=[0.0], steady_tol=tol, **options)
+    if result.t_steady is None:
+        _not_reached(tol, scene.t_end, *(result.closest_steady or (None, None)), "at the steps' ends")
+        return math.nan
+    return float(result.t_steady)
+
+
+class SteadyStateNotReached(RuntimeWarning):
+    """:func:`segregation_time` found no time: the criterion stayed above ``tol`` until ``t_end``."""
+
+
+def _not_reached(tol, t_end, value, when, where):
+    import warnings
+
+    closest = (f"its smallest value {where} was {value:.4g}, at t = {when:.6g}" if value is not None
+               else "this method does not report the criterion between its stops")
+    warnings.warn(f"segregation_time: the steady criterion never fell to {tol:g} by t = {t_end:g}; "
+                  f"{closest}; returning nan", SteadyStateNotReached, stacklevel=3)

@@ -137,9 +137,18 @@ def test_steady_tol_reports_the_same_time(bi_scene):
 
 def test_segregation_time_nan_when_never_reached(bi_scene, seg_case):
     short = bi_scene.replace(t_end=1.0)
-    assert math.isnan(pm.segregation_time(short))
+    with pytest.warns(pm.SteadyStateNotReached, match=r"never fell to 0.01 by t = 1; its smallest value at "
+                      r"the steps' ends was [0-9.]+, at t = 1; returning nan"):
+        assert math.isnan(pm.segregation_time(short))
     _, dense = seg_case
-    assert math.isnan(pm.segregation_time(dense, tol=1e-12))
+    smallest = dense.steady_criterion.min()
+    with pytest.warns(pm.SteadyStateNotReached, match=f"at the outputs was {smallest:.4g}"):
+        assert math.isnan(pm.segregation_time(dense, tol=1e-12))
+    # cvode: the smallest value seen at its steps' ends, at a time inside the run
+    with pytest.warns(pm.SteadyStateNotReached) as caught:
+        assert math.isnan(pm.segregation_time(short, method="cvode"))
+    when = float(str(caught[0].message).split("at t = ")[1].split(";")[0])
+    assert 0.5 < when <= 1.0
     # A threshold above the initial criterion is met at once.
     assert pm.segregation_time(short, tol=1e3) == 0.0
 

@@ -139,7 +139,14 @@ class Integrator(abc.ABC):
 
     def criterion(self) -> float:
         """``int int |dphi/dt| dz ds`` at ``self.y``."""
-        return float(steady_criterion(self.model, self.run.rhs(self.y).reshape(self.shape)))
+        value = float(steady_criterion(self.model, self.run.rhs(self.y).reshape(self.shape)))
+        self._criterion_seen = (self.t, value)
+        return value
+
+    def criterion_seen(self) -> float | None:
+        """The criterion at ``self.t`` if the step already evaluated it, else None (no new work)."""
+        seen = getattr(self, "_criterion_seen", None)
+        return seen[1] if seen is not None and seen[0] == self.t else None
 
     def crossing(self, tol) -> float | None:
         """The time in the last step at which the criterion fell to ``tol``, or None.

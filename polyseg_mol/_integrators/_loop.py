@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import importlib
+import math
 import sys
 import time
 from collections import deque
@@ -53,8 +54,10 @@ class StepFailure(Exception):
 
 @dataclass
 class RawSolution:
-    """What the loop returns: times, flat states (nt, N), stats, steady time and
-    the compile time by program (``{"rhs": 0.4, "import jax": 2.1, ...}``)."""
+    """What the loop returns: times, flat states (nt, N), stats, steady time,
+    the compile time by program (``{"rhs": 0.4, "import jax": 2.1, ...}``) and,
+    when a steady stop was asked for and not reached, the smallest criterion
+    value seen at a step's end and its time (``closest_steady``)."""
 
     t: np.ndarray
     y: np.ndarray
@@ -62,6 +65,7 @@ class RawSolution:
     t_steady: float | None = None
     compile_times: dict = field(default_factory=dict)
     backend: str = "numpy"
+    closest_steady: tuple[float, float] | None = None
 
 
 class Run:
@@ -146,6 +150,7 @@ def integrate(stepper, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -
     start = time.perf_counter()
     out_t, out_y = [], []
     t_steady = None
+    closest = (math.inf, 0.0)  # smallest steady criterion seen at a step's end, and when
 
     def record(t, y):
         y = np.array(y, dtype=float)
@@ -173,6 +178,9 @@ def integrate(stepper, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -
                 raise StepFailure(*NONFINITE)
             if steady_tol is not None:
                 t_steady = stepper.crossing(steady_tol)
+                seen = stepper.criterion_seen() if t_steady is None else None
+                if seen is not None:
+                    closest = min(closest, (float(seen), float(stepper.t)))
             while targets and (targets[0] <= stepper.t if t_steady is None else targets[0] < t_steady):
                 ti = targets.popleft()
                 record(ti, stepper.state_at(ti))
@@ -188,4 +196,5 @@ def integrate(stepper, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -
     run.finish(start)
     return RawSolution(t=np.asarray(out_t, dtype=float), y=np.asarray(out_y).reshape(len(out_t), y0.size),
                        stats=stats, t_steady=t_steady, compile_times=run.compile_times,
-                       backend=stepper.backend)
+                       backend=stepper.backend,
+                       closest_steady=closest if math.isfinite(closest[0]) and t_steady is None else None)

@@ -86,6 +86,9 @@ class ExplicitTVD(Integrator):
     def criterion(self):
         return self.crit
 
+    def criterion_seen(self):
+        return self.crit
+
     def crossing(self, tol):
         if self.crit > tol:
             return None
