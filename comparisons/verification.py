@@ -18,6 +18,15 @@ consecutive grids, ``log2(e(h) / e(h/2))``:
    error is the time-stepping error alone) to t = 1 at cfl 0.4, 0.2, 0.1,
    0.05 for tvd, tvd-ssprk2, tvd-ssprk3.
 
+Two more print the README's reference numbers:
+
+6. ``fig4-dt``: segregation times of Fig. 4 cases with the default ``tvd``
+   (cfl 0.4) against ``cvode`` at rtol 1e-10 (converged in time), on nz = 20
+   and 100, and what ``flux = "paper"`` reaches (largest partition error,
+   smallest criterion).
+7. ``fig2-steady``: the paper-fig2 scene's ``sbar`` at t = 25 and at its
+   steady state (cvode to criterion 1e-10) against the exact steady state.
+
     python comparisons/verification.py [--only bimixture,paper,...]
 """
 
@@ -31,7 +40,7 @@ import numpy as np
 import polyseg_mol as pm
 from polyseg_mol import exact
 
-STUDIES = ("bimixture", "paper", "riemann", "mms-space", "mms-time")
+STUDIES = ("bimixture", "paper", "riemann", "mms-space", "mms-time", "fig4-dt", "fig2-steady")
 
 
 def table(title, levels, errors, label="nz"):
@@ -83,7 +92,7 @@ def riemann():
     levels = (50, 100, 200, 400, 800)
     errors = [exact.error(reference, pm.solve(base.replace(nz=nz), "tvd-ssprk3"), times=[0.4]).l1
               for nz in levels]
-    print(f"\n(valid until t = {reference.valid_until:g}; waves at speeds {reference.waves})")
+    print(f"\n(valid until t = {reference.valid_until:g}; waves at speeds {[float(w) for w in reference.waves]})")
     table("3. Riemann problem, fines over coarse, superbee, tvd-ssprk3: L1 error at t = 0.4", levels, errors)
 
 
@@ -106,6 +115,47 @@ def mms_time():
     for method in ("tvd", "tvd-ssprk2", "tvd-ssprk3"):
         errors = [exact.error(reference, pm.solve(base, method, cfl=cfl)).max for cfl in levels]
         table(f"5. manufactured 'breathing', {method}: max error at t = 1", levels, errors, label="cfl")
+
+
+def fig4_dt():
+    import warnings
+
+    cases = [("fig4a", {"sizes": (0.3, 1.0)}), ("fig4a", {"sizes": (0.9, 1.0)}),
+             ("fig4b", {"fractions": (0.15, 0.85)}), ("fig4b", {"fractions": (0.2, 0.8)}),
+             ("fig4b", {"fractions": (0.5, 0.5)})]
+    print("\n6. Fig. 4 segregation times: tvd (cfl 0.4) against cvode rtol 1e-10")
+    print(f"{'case':>26} {'nz':>4} {'tvd':>8} {'cvode':>8} {'tvd error':>10}")
+    for name, change in cases:
+        for nz in (20, 100):
+            scene = pm.Scene.builtin(name).replace(nz=nz, **change)
+            t_tvd = pm.segregation_time(scene)
+            t_cvode = pm.segregation_time(scene, method="cvode", rtol=1e-10, atol=1e-12)
+            label = f"{name} {list(change.values())[0]}"
+            print(f"{label:>26} {nz:4d} {t_tvd:8.4f} {t_cvode:8.4f} {(t_tvd - t_cvode) / t_cvode:10.2%}")
+    print("\n   flux = 'paper' (tvd): largest partition error by t_end, smallest criterion")
+    for name, change in cases:
+        scene = pm.Scene.builtin(name).replace(flux="paper", **change)
+        result = pm.solve(scene, "tvd")
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            t = pm.segregation_time(scene)
+        message = str(caught[0].message).split("; ")[1] if caught else f"t_s = {t:.4f}"
+        print(f"{name} {list(change.values())[0]}: partition error {result.partition_error.max():.3f}; {message}")
+
+
+def fig2_steady():
+    scene = pm.Scene.builtin("paper-fig2")
+    steady = exact.steady_state(scene)
+    at25 = pm.solve(scene, "tvd")
+    late = to_steady(scene.replace(t_end=5000.0, outputs=None), 1e-10, 1e-10)
+    sbar_exact = steady.cell_averages(scene.nz) @ (at25.weights * at25.s)
+    print("\n7. paper-fig2 (nz = 20) sbar against the exact steady state")
+    print(f"   criterion at t = 25: {at25.steady_criterion[-1]:.3e}")
+    print(f"   max |sbar(t = 25, tvd) - exact steady| = {np.max(np.abs(at25.sbar[-1] - sbar_exact)):.3e}")
+    print(f"   steady run (cvode, criterion 1e-10 at t = {late.t_steady:.1f}): "
+          f"max |sbar - exact steady| = {np.max(np.abs(late.sbar[-1] - sbar_exact)):.3e}")
+    print(f"   exact steady sbar at the base and surface cells: {sbar_exact[0]:.4f}, {sbar_exact[-1]:.4f}; "
+          f"t = 25: {at25.sbar[-1, 0]:.4f}, {at25.sbar[-1, -1]:.4f}")
 
 
 def main(argv=None):
