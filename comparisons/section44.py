@@ -12,8 +12,8 @@ Gray & Ancey (2011) take the ``B_ij`` constant; here they change with
 height and time through ``sbar``.  The figure shows ``B_ij(z)`` of the pairs
 (0, 1), (0, 3), (2, 3) at four times, and ``B_03(t)`` at the base, the
 middle and the surface.  Writes ``section44.png`` and ``section44.csv``
-(columns ``t, z, i, j, B``) to ``--out-dir`` and prints the table quoted in
-the README.
+(columns ``t, z, sbar, B01, B03, B23`` every 0.5 in time) to ``--out-dir``
+and prints the table quoted in the README.
 
     python comparisons/section44.py [--out-dir comparisons/figures]
 """
@@ -72,11 +72,11 @@ def main(argv=None):
     fig.savefig(args.out_dir / "section44.png", dpi=120)
     with open(args.out_dir / "section44.csv", "w", newline="") as fh:
         writer = csv.writer(fh)
-        writer.writerow(["t", "z", "i", "j", "B"])
-        for k, t in enumerate(result.t):
+        writer.writerow(["t", "z", "sbar", *(f"B{i}{j}" for i, j in PAIRS)])
+        for k in range(0, len(result.t), 5):
             for r, z in enumerate(result.z):
-                for i, j in PAIRS:
-                    writer.writerow([f"{t:g}", f"{z:.6g}", i, j, f"{B[k, r, i, j]:.10g}"])
+                writer.writerow([f"{result.t[k]:g}", f"{z:.6g}", f"{result.sbar[k, r]:.10g}",
+                                 *(f"{B[k, r, i, j]:.10g}" for i, j in PAIRS)])
     print(f"\nwrote {args.out_dir / 'section44.png'} and {args.out_dir / 'section44.csv'}")
 
 

@@ -36,6 +36,9 @@ T_STEADY_TVD = 1e-2  # ... and with the explicit reference
 
 STIFF = ["cvode", "cvode-sparse", "cvode-gmres", "scipy-bdf", "scipy-radau", "scipy-lsoda", "ida",
          "diffrax-kvaerno5", "diffrax-kencarp4"]
+# Radau's finite-difference Jacobians make its Fig. 2 run the costliest numpy one (7 s on 2 cores):
+# with -m slow only; Radau is checked on fig4a by default.
+FIG2_CASES = [pytest.param(m, marks=[pytest.mark.slow] if m == "scipy-radau" else []) for m in STIFF]
 
 
 def _preconditioner_error(model, gamma=0.3, seed=5, backend="jax"):
@@ -123,7 +126,7 @@ def _fig2(outcome, fig2_scene, method, **extra):
 # -- Fig. 2 at rtol 1e-8 ---------------------------------------------------------------
 
 
-@pytest.mark.parametrize("method", STIFF)
+@pytest.mark.parametrize("method", FIG2_CASES)
 def test_fig2_agrees_with_tvd_reference(method, outcome, fig2_scene, reference):
     r = _fig2(outcome, fig2_scene, method)
     np.testing.assert_array_equal(r.t, reference.t)
@@ -143,12 +146,12 @@ def _assert_conserves(r):
     assert np.all(np.isfinite(r.phi))
 
 
-@pytest.mark.parametrize("method", STIFF)
+@pytest.mark.parametrize("method", FIG2_CASES)
 def test_fig2_conserves_mass_and_partition(method, outcome, fig2_scene):
     _assert_conserves(_fig2(outcome, fig2_scene, method))
 
 
-@pytest.mark.parametrize("method", STIFF)
+@pytest.mark.parametrize("method", FIG2_CASES)
 def test_stats_have_every_key(method, outcome, fig2_scene):
     stats = _fig2(outcome, fig2_scene, method).stats
     assert set(STAT_KEYS) <= set(stats), f"missing {sorted(set(STAT_KEYS) - set(stats))}"
@@ -226,13 +229,13 @@ def test_gmres_preconditioner_keeps_what_the_exact_inverse_keeps(backend, fig2_s
 # -- steady state ------------------------------------------------------------------
 
 
-# Every method's steady stop is checked on both scenes; on paper-fig2 the three whose runs cost
-# the most (a compilation each for the diffrax schemes, finite-difference Jacobians for Radau:
-# about 30 s together) run with -m slow only, their stop paths being checked on fig4a and in
-# test_diffrax.py by default.
-SLOW_ON_FIG2 = ("diffrax-kvaerno5", "diffrax-kencarp4", "scipy-radau")
-SEGREGATION_CASES = [pytest.param(scene, method, marks=[pytest.mark.slow] if
-                                  (scene == "paper-fig2" and method in SLOW_ON_FIG2) else [])
+# Every method's steady stop is checked on both scenes; the costliest cases run with -m slow
+# only: on paper-fig2 a compilation each for the diffrax schemes and finite-difference
+# Jacobians for Radau (about 30 s together; their stop paths are checked on fig4a and in
+# test_diffrax.py by default), and ida on fig4a (7 s; its stop is checked on paper-fig2).
+SLOW_CASES = {("paper-fig2", m) for m in ("diffrax-kvaerno5", "diffrax-kencarp4", "scipy-radau")} | {
+    ("fig4a", "ida")}
+SEGREGATION_CASES = [pytest.param(scene, method, marks=[pytest.mark.slow] if (scene, method) in SLOW_CASES else [])
                      for scene in ("paper-fig2", "fig4a") for method in STIFF]
 
 
