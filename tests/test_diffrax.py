@@ -92,15 +92,27 @@ def test_rerun_and_new_tolerances_do_not_recompile(solutions, fig2):
 
 @pytest.fixture(scope="module")
 def steady(bidisperse):
+    """The TVD segregation time and each method's run stopped by the event, solved when first asked."""
     ts = pm.segregation_time(bidisperse)  # the paper's TVD scheme
-    return ts, {m: pm.solve(bidisperse, m, rtol=RTOL, steady_tol=0.01, max_steps=STEP_BUDGET)
-                for m in METHODS}
+    runs: dict = {}
+
+    def run(method):
+        if method not in runs:
+            runs[method] = pm.solve(bidisperse, method, rtol=RTOL, steady_tol=0.01, max_steps=STEP_BUDGET)
+        return runs[method]
+
+    return ts, run
 
 
-@pytest.mark.parametrize("method", METHODS)
+# Kvaerno5's event program is a second 25 s compilation (its Fig. 2 program is shared with
+# test_stiff_integrators): with -m slow only; the event path is checked with the other two.
+STEADY_CASES = [pytest.param(m, marks=[pytest.mark.slow] if m == "diffrax-kvaerno5" else []) for m in METHODS]
+
+
+@pytest.mark.parametrize("method", STEADY_CASES)
 def test_steady_event_matches_segregation_time(method, steady):
-    ts_tvd, results = steady
-    r = results[method]
+    ts_tvd, run = steady
+    r = run(method)
     assert math.isfinite(ts_tvd) and r.t_steady is not None
     assert abs(r.t_steady - ts_tvd) < 0.03 * ts_tvd
     # outputs after the event are dropped; the state at t_steady is appended
@@ -110,8 +122,8 @@ def test_steady_event_matches_segregation_time(method, steady):
 
 
 def test_steady_times_agree_between_methods(steady):
-    _, results = steady
-    times = [results[m].t_steady for m in METHODS]
+    _, run = steady
+    times = [run(m).t_steady for m in ("diffrax-kencarp4", "diffrax-tsit5")]
     assert max(times) - min(times) < 1e-4 * min(times)
 
 

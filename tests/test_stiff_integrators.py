@@ -232,9 +232,10 @@ def test_gmres_preconditioner_keeps_what_the_exact_inverse_keeps(backend, fig2_s
 # Every method's steady stop is checked on both scenes; the costliest cases run with -m slow
 # only: on paper-fig2 a compilation each for the diffrax schemes and finite-difference
 # Jacobians for Radau (about 30 s together; their stop paths are checked on fig4a and in
-# test_diffrax.py by default), and ida on fig4a (7 s; its stop is checked on paper-fig2).
+# test_diffrax.py by default), and on fig4a ida (7 s; its stop is checked on paper-fig2) and
+# diffrax-kvaerno5 (a 25 s compilation of its event program; kencarp4 checks that path).
 SLOW_CASES = {("paper-fig2", m) for m in ("diffrax-kvaerno5", "diffrax-kencarp4", "scipy-radau")} | {
-    ("fig4a", "ida")}
+    ("fig4a", "ida"), ("fig4a", "diffrax-kvaerno5")}
 SEGREGATION_CASES = [pytest.param(scene, method, marks=[pytest.mark.slow] if (scene, method) in SLOW_CASES else [])
                      for scene in ("paper-fig2", "fig4a") for method in STIFF]
 
@@ -253,10 +254,11 @@ def test_segregation_time_agrees(scene_name, method, outcome, scenes):
 
 
 # One method per steady-stop code path: the loop's crossing located on a SUNDIALS dense output
-# (cvode; ida shares it) and on scipy's (scipy-bdf), diffrax's Event, and the TVD linear
-# crossing.  The methods' default tolerances (and cfl) suffice here -- the timing itself is
-# checked above -- which keeps these runs cheap.
-EVENT_METHODS = ["cvode", "scipy-bdf", "diffrax-kvaerno5", "tvd-ssprk3"]
+# (cvode; ida shares it) and on scipy's (scipy-bdf), diffrax's Event (with -m slow here;
+# test_diffrax.py checks it with kencarp4 and tsit5 by default), and the TVD linear crossing.
+# The methods' default tolerances (and cfl) suffice here -- the timing itself is checked
+# above -- which keeps these runs cheap.
+EVENT_METHODS = ["cvode", "scipy-bdf", pytest.param("diffrax-kvaerno5", marks=pytest.mark.slow), "tvd-ssprk3"]
 
 
 @pytest.mark.parametrize("method", EVENT_METHODS)
