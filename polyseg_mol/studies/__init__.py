@@ -1,0 +1,9 @@
+"""Studies built on one sweep engine: runs over swept scenes and settings, locally or on dask.
+
+See ``docs/studies.md``.
+"""
+
+from ._sweep import sweep
+from ._worker import QUANTITIES, STATUSES
+
+__all__ = ["QUANTITIES", "STATUSES", "sweep"]

@@ -1,0 +1,226 @@
+"""Where the points of a study run: in this process, in local worker processes, or on dask.distributed.
+
+Every executor takes the points to run and calls ``done(k, record)`` as each
+finishes (``k`` its position in the list, ``record`` what
+:func:`._worker.run_point` returns).  Worker processes contain what a point
+does to its process: a point that kills it (a C library calling ``exit``,
+e.g. SuperLU_MT on an allocation failure) is recorded as ``crashed`` with
+the exit status, one that runs past ``timeout`` seconds as ``timeout``, and
+the worker is replaced; the other points go on.  A worker keeps its imports
+and compiled programs from point to point.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import os
+import time
+from collections import deque
+from multiprocessing.connection import wait
+
+from ._worker import failed, run_point
+
+POLL = 0.1  # seconds between checks of running points
+
+
+class InProcess:
+    """Points one after the other in this process (no containment, no timeout)."""
+
+    name = "in-process"
+
+    def __init__(self, timeout=None):
+        if timeout is not None:
+            raise ValueError("timeout: needs worker processes (workers >= 1 or a dask scheduler)")
+
+    def run(self, points, quantities, done):
+        for k, point in enumerate(points):
+            done(k, run_point(point, quantities))
+
+
+def _serve(conn, quantities):
+    """A worker process: say it is ready (imports done), then run points from ``conn`` until None."""
+    import polyseg_mol  # noqa: F401 -- before "ready", so that a point's time is its own
+
+    conn.send("ready")
+    while True:
+        point = conn.recv()
+        if point is None:
+            return
+        conn.send(run_point(point, quantities))
+
+
+class _Worker:
+    def __init__(self, context, quantities):
+        self.conn, child = context.Pipe()
+        self.process = context.Process(target=_serve, args=(child, quantities), daemon=True)
+        self.process.start()
+        child.close()
+        self.task = None
+        self.started = 0.0
+        self.ready = False
+
+    def give(self, k, point):
+        self.conn.send(point)
+        self.task, self.started = k, time.perf_counter()
+
+    def stop(self, kill=False):
+        if kill:
+            self.process.kill()
+        else:
+            try:
+                self.conn.send(None)
+            except (BrokenPipeError, OSError):
+                pass
+        self.process.join(5)
+        if self.process.is_alive():
+            self.process.kill()
+            self.process.join()
+        self.conn.close()
+
+
+class Processes:
+    """``workers`` local processes (spawned, so JAX's threads are never forked)."""
+
+    name = "processes"
+
+    def __init__(self, workers=None, timeout=None):
+        self.workers = workers or os.cpu_count() or 1
+        self.timeout = math.inf if timeout is None else float(timeout)
+
+    def run(self, points, quantities, done):
+        context = multiprocessing.get_context("spawn")
+        pending = deque(enumerate(points))
+        pool = [_Worker(context, quantities) for _ in range(min(self.workers, len(points)))]
+        try:
+            while pending or any(w.task is not None for w in pool):
+                for w in pool:
+                    if w.ready and w.task is None and pending:
+                        w.give(*pending.popleft())
+                ready = wait([w.conn for w in pool] + [w.process.sentinel for w in pool], timeout=POLL)
+                for i, w in enumerate(pool):
+                    if not w.ready:
+                        self._start_up(w, ready)
+                        continue
+                    if w.task is None:
+                        continue
+                    record = self._outcome(w, ready)
+                    if record is None:
+                        continue
+                    k, w.task = w.task, None
+                    if record["status"] in ("crashed", "timeout"):
+                        w.stop(kill=True)
+                        pool[i] = _Worker(context, quantities)
+                    done(k, record)
+        finally:
+            for w in pool:
+                w.stop(kill=w.task is not None)
+
+    @staticmethod
+    def _start_up(w, ready):
+        """Mark ``w`` ready once it says so; a worker that dies starting stops the sweep."""
+        if w.conn in ready:
+            try:
+                w.ready = w.conn.recv() == "ready"
+                return
+            except (EOFError, OSError):
+                pass
+        if w.conn in ready or w.process.sentinel in ready:
+            raise RuntimeError(f"a sweep worker process failed to start (exit status {w.process.exitcode}); "
+                               "run the sweep from a script or module, or with workers=0")
+
+    def _outcome(self, w, ready):
+        """The record of ``w``'s point if it ended (result, crash or timeout), else None."""
+        elapsed = time.perf_counter() - w.started
+        if w.conn in ready:
+            try:
+                return w.conn.recv()
+            except (EOFError, OSError):
+                pass
+        if w.conn in ready or w.process.sentinel in ready:
+            w.process.join(1)
+            code = w.process.exitcode
+            return failed("crashed", f"the worker process died with exit status {code} during this point",
+                          elapsed)
+        if elapsed > self.timeout:
+            return failed("timeout", f"stopped after {self.timeout:g} s (timeout)", elapsed)
+        return None
+
+
+class Dask:
+    """A dask.distributed cluster: ``"local"`` starts a LocalCluster, else the scheduler's address.
+
+    A task whose worker dies is not retried (``allowed-failures = 0``) and is
+    recorded as ``crashed``; one past ``timeout`` is recorded as ``timeout``
+    and cancelled (a running task cannot be interrupted inside its worker).
+    """
+
+    name = "dask"
+
+    def __init__(self, scheduler, workers=None, timeout=None):
+        self.scheduler = scheduler
+        self.requested = workers
+        self.timeout = math.inf if timeout is None else float(timeout)
+
+    def _client(self):
+        import dask
+        from distributed import Client, LocalCluster
+
+        dask.config.set({"distributed.scheduler.allowed-failures": 0})
+        if self.scheduler == "local":
+            cluster = LocalCluster(n_workers=self.requested or os.cpu_count() or 1, threads_per_worker=1,
+                                   processes=True, dashboard_address=None)
+            return Client(cluster), cluster
+        try:
+            return Client(self.scheduler, timeout=30), None
+        except OSError as exc:
+            raise ValueError(f"scheduler: cannot reach the dask scheduler at {self.scheduler!r}: {exc}") from None
+
+    def run(self, points, quantities, done):
+        client, cluster = self._client()
+        limit = self.requested or max(1, len(client.scheduler_info()["workers"]))
+        pending = deque(enumerate(points))
+        running = {}  # at most one point per worker in flight, so that a timeout counts run time
+        try:
+            while pending or running:
+                while pending and len(running) < limit:
+                    k, point = pending.popleft()
+                    running[client.submit(run_point, point, quantities, pure=False)] = (k, time.perf_counter())
+                time.sleep(POLL)
+                for f, (k, started) in list(running.items()):
+                    elapsed = time.perf_counter() - started
+                    if f.done():
+                        del running[f]
+                        done(k, self._record(f, elapsed))
+                    elif elapsed > self.timeout:
+                        f.cancel()
+                        del running[f]
+                        done(k, failed("timeout", f"stopped after {self.timeout:g} s (timeout)", elapsed))
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+    @staticmethod
+    def _record(future, elapsed):
+        from distributed import KilledWorker
+
+        try:
+            return future.result()
+        except KilledWorker:
+            return failed("crashed", "the dask worker died during this point", elapsed)
+        except Exception as exc:  # noqa: BLE001 -- a task error is the point's record
+            return failed("error", f"{type(exc).__name__}: {exc}", elapsed)
+
+
+def executor(workers=None, scheduler=None, timeout=None):
+    """The executor for ``workers`` (0: in this process; None: one process per core) and ``scheduler``."""
+    if scheduler is not None:
+        if not isinstance(scheduler, str) or not scheduler:
+            raise ValueError(f"scheduler: 'local' or a dask scheduler address, got {scheduler!r}")
+        return Dask(scheduler, workers, timeout)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
+        raise ValueError(f"workers: a number of worker processes >= 0, got {workers!r}")
+    if workers == 0:
+        return InProcess(timeout)
+    return Processes(workers, timeout)

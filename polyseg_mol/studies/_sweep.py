@@ -1,0 +1,147 @@
+"""``sweep``: a product (or zipped list) of scene overrides and solve settings, as one Dataset."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._scene import Scene
+from ._executors import executor as make_executor
+from ._points import expand, label
+from ._store import PointStore
+from ._worker import check_quantities
+
+STAT_NAMES = ("steps", "rejected_steps", "rhs_evals", "jac_evals", "linear_solves", "wall_time", "compile_time")
+#: extra dimension names of the built-in profiles
+PROFILE_DIMS = {"sbar": ("cell",), "phi": ("output", "cell", "class")}
+
+
+def sweep(scene, vary, *, method="tvd", outputs=None, zip=False, workers=None, scheduler=None,  # noqa: A002
+          timeout=None, store=None, resume=False, progress=False, **solve_options):
+    """Run ``scene`` over swept fields and settings; return one labelled ``xarray.Dataset``.
+
+    Parameters
+    ----------
+    scene : Scene
+    vary : dict
+        ``{name: [values, ...]}``; a name is a scene key (``"physics.C"``,
+        ``"numerics.limiter"``, ``"sizes.values"``, ...) or a solve setting
+        (``"method"``, ``"rtol"``, ``"atol"``, ``"steady_tol"``, a method
+        option such as ``"cfl"``).
+    method : str
+        Integrator of every point, unless ``method`` is swept.
+    outputs : sequence or dict, optional
+        Quantities per point: ``"segregation_time"`` (runs to the paper's
+        criterion 0.01 unless ``steady_tol`` is given), ``"mass_error"``,
+        ``"partition_error"``, ``"min_phi"``, ``"t_final"``, ``"sbar"``
+        (at the last output), ``"phi"`` (every output), or ``{name:
+        function(result)}`` with a picklable function giving a number or array.
+    zip : bool
+        Pair the value lists (equal lengths, dimension ``point``) instead of
+        taking their product (one dimension per name).
+    workers : int, optional
+        Worker processes (default one per core); 0 runs in this process.
+    scheduler : str, optional
+        ``"local"`` (a dask ``LocalCluster`` of ``workers``) or the address
+        of a running dask scheduler, e.g. ``"tcp://host:8786"``.
+    timeout : float, optional
+        Seconds a point may run (worker processes or dask only).
+    store : path, optional
+        Directory where each finished point is written at once.
+    resume : bool
+        Load the points already in ``store`` instead of recomputing them.
+    progress : bool
+        A progress bar over points on stderr (drawn on a terminal only).
+    **solve_options
+        Passed to :func:`polyseg_mol.solve` for every point.
+
+    Returns
+    -------
+    xarray.Dataset
+        Per point: ``status`` (``ok``, ``solver_error``, ``error``, ``timeout``,
+        ``crashed``), ``message``, the statistics (``steps`` ... ``wall_time``,
+        ``compile_time``; NaN where a method or a failed point has none) and
+        the quantities (NaN for a failed point).  Attribute ``computed`` is
+        the number of points run, ``loaded`` the number read from ``store``.
+    """
+    if not isinstance(scene, Scene):
+        raise ValueError(f"scene: expected a polyseg_mol.Scene, got {type(scene).__name__}")
+    quantities = check_quantities(outputs)
+    names, axes, points = expand(scene, vary, method=method, solve=solve_options, zipped=zip)
+    if resume and store is None:
+        raise ValueError("resume: needs the store directory the earlier run wrote")
+    run = make_executor(workers, scheduler, timeout)
+    saved = PointStore(store) if store is not None else None
+    records = [None] * len(points)
+    if saved is not None and resume:
+        for k, point in enumerate(points):
+            records[k] = saved.load(k, point.key)
+    loaded = sum(r is not None for r in records)
+    todo = [k for k, r in enumerate(records) if r is None]
+
+    from .._progress import ProgressBar
+
+    bar = ProgressBar(len(points), enabled=progress)
+    count = [loaded]
+
+    def done(j, record):
+        k = todo[j]
+        records[k] = record
+        if saved is not None:
+            saved.save(k, points[k].key, record)
+        count[0] += 1
+        bar(count[0])
+
+    try:
+        if todo:
+            run.run([points[k] for k in todo], quantities, done)
+    finally:
+        bar.close()
+    return _dataset(scene, names, axes, points, records, quantities, zip, method,
+                    attrs={"computed": len(todo), "loaded": loaded, "executor": run.name})
+
+
+def _dataset(scene, names, axes, points, records, quantities, zipped, method, attrs):
+    import xarray as xr
+
+    if zipped:
+        dims = ("point",)
+        shape = (len(points),)
+        coords = {n: ("point", [label(v) for v in values]) for n, values in zip(names, axes, strict=True)}
+    else:
+        dims = tuple(names)
+        shape = tuple(len(v) for v in axes)
+        coords = {n: (n, [label(v) for v in values]) for n, values in zip(names, axes, strict=True)}
+    where = [p.index for p in points]
+
+    def gather(fn, dtype, fill, extra=()):
+        out = np.full(shape + extra, fill, dtype=dtype)
+        for idx, record in zip(where, records, strict=True):
+            value = fn(record)
+            if value is None:
+                continue
+            if dtype is object:
+                out[idx] = value
+            else:
+                value = np.asarray(value)
+                out[idx + tuple(slice(0, n) for n in value.shape)] = value
+        return out
+
+    data = {
+        "status": (dims, gather(lambda r: r["status"], object, "")),
+        "message": (dims, gather(lambda r: r["message"], object, "")),
+    }
+    if "method" not in names:  # else the coordinate says it
+        data["method"] = (dims, np.array([p.method for p in points], dtype=object).reshape(shape))
+    for stat in STAT_NAMES:
+        data[stat] = (dims, gather(lambda r, s=stat: r["stats"].get(s, math.nan), float, math.nan))
+    for name, spec in quantities.items():
+        shapes = [np.shape(r["values"][name]) for r in records if name in r["values"]]
+        ndim = max((len(s) for s in shapes), default=0)
+        extra = tuple(max((s[d] for s in shapes if len(s) == ndim), default=0) for d in range(ndim))
+        labels = PROFILE_DIMS.get(spec) if isinstance(spec, str) else None
+        extra_dims = labels if labels and len(labels) == ndim else tuple(f"{name}_dim{d}" for d in range(ndim))
+        data[name] = (dims + extra_dims, gather(lambda r, n=name: r["values"].get(n), float, math.nan, extra))
+    return xr.Dataset(data, coords=coords, attrs={"scene_toml": scene.to_toml(), "default_method": method,
+                                                   "source": "polyseg_mol.sweep", **attrs})

@@ -1,0 +1,93 @@
+"""One point of a study, run wherever it is sent: solve, classify, extract the asked quantities.
+
+:func:`run_point` never raises for a failure of the point itself: a
+:class:`~polyseg_mol.SolverError` gives status ``solver_error``, any other
+exception ``error``, each with its message.  What comes back is plain
+numbers and arrays, so that it pickles to and from worker processes and
+stores as netCDF.  (``timeout`` and ``crashed`` are set by the executor.)
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import tomllib
+
+import numpy as np
+
+STATUSES = ("ok", "solver_error", "error", "timeout", "crashed")
+
+#: scalar quantities of a Result, by name
+SCALARS = {
+    "mass_error": lambda r: float(np.max(r.mass_error)),
+    "partition_error": lambda r: float(np.max(r.partition_error)),
+    "min_phi": lambda r: float(np.min(r.phi)),
+    "t_final": lambda r: float(r.t[-1]),
+}
+#: profiles of a Result, by name: ``sbar`` at the last output (nz,), the whole ``phi`` (nt, nz, ns)
+PROFILES = {
+    "sbar": lambda r: r.sbar[-1],
+    "phi": lambda r: r.phi,
+}
+QUANTITIES = ("segregation_time", *SCALARS, *PROFILES)
+STEADY_TOL = 0.01  # the paper's criterion, for segregation_time
+
+
+def check_quantities(outputs) -> dict:
+    """``name -> spec`` for the requested ``outputs``: names of :data:`QUANTITIES` or ``{name: callable}``."""
+    if outputs is None:
+        return {}
+    if isinstance(outputs, str):
+        outputs = [outputs]
+    items = outputs.items() if isinstance(outputs, dict) else ((o, o) for o in outputs)
+    chosen = {}
+    for name, spec in items:
+        if not isinstance(name, str):
+            raise ValueError(f"outputs: names must be strings, got {name!r}")
+        if callable(spec):
+            chosen[name] = spec
+        elif spec in QUANTITIES:
+            chosen[name] = spec
+        else:
+            raise ValueError(f"outputs: unknown quantity {spec!r}; choose from {', '.join(QUANTITIES)} "
+                             "or give {name: function(result)}")
+    return chosen
+
+
+def failed(status: str, message: str, wall_time: float = math.nan) -> dict:
+    """The record of a point that produced no result."""
+    return {"status": status, "message": message, "stats": {"wall_time": wall_time}, "values": {}}
+
+
+def run_point(point, quantities: dict) -> dict:
+    """Solve ``point`` and return ``{"status", "message", "stats", "values"}``."""
+    from .. import SolverError, solve
+    from .._scene import Scene
+
+    start = time.perf_counter()
+    try:
+        scene = Scene.from_dict(tomllib.loads(point.scene_toml))
+        settings = point.settings
+        wants_time = "segregation_time" in quantities.values()
+        if wants_time:
+            settings.setdefault("steady_tol", STEADY_TOL)
+            settings.setdefault("t_eval", [0.0])
+        result = solve(scene, point.method, **settings)
+        values = {}
+        for name, spec in quantities.items():
+            if callable(spec):
+                values[name] = np.asarray(spec(result), dtype=float)
+            elif spec == "segregation_time":
+                values[name] = np.asarray(math.nan if result.t_steady is None else result.t_steady)
+            elif spec in SCALARS:
+                values[name] = np.asarray(SCALARS[spec](result))
+            else:
+                values[name] = np.asarray(PROFILES[spec](result), dtype=float)
+        stats = {k: (math.nan if v is None else float(v)) for k, v in result.stats.items()}
+        return {"status": "ok", "message": "", "stats": stats, "values": values}
+    except SolverError as exc:
+        out = failed("solver_error", str(exc), time.perf_counter() - start)
+        out["stats"].update({k: (math.nan if v is None else float(v)) for k, v in exc.stats.items()})
+        return out
+    except Exception as exc:  # noqa: BLE001 -- recorded with its message; the sweep goes on
+        return failed("error", f"{type(exc).__name__}: {exc}", time.perf_counter() - start)

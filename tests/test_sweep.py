@@ -1,0 +1,142 @@
+"""The sweep engine: points, executors (in-process, worker processes, dask), containment, store and resume."""
+
+import os
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+import polyseg_mol as pm
+
+BI = pm.Scene.builtin("fig4b").replace(nz=10)
+VARY = {"mixture.fractions": [[0.2, 0.8], [0.5, 0.5]], "grid.nz": [8, 10]}
+
+
+def crash(result):
+    """A quantity that kills its process, as SuperLU_MT's exit on an allocation failure does."""
+    os._exit(7)
+
+
+def slow_sbar(result):
+    time.sleep(0.3)
+    return result.sbar[-1]
+
+
+def without_timing(ds):
+    out = ds.drop_vars(["wall_time", "compile_time"])
+    out.attrs = {}
+    return out
+
+
+@pytest.fixture(scope="module")
+def in_process():
+    return pm.sweep(BI, VARY, outputs=["segregation_time", "sbar", "mass_error"], workers=0)
+
+
+def test_product_sweep_is_labelled_and_matches_single_runs(in_process):
+    ds = in_process
+    assert dict(ds.sizes) == {"mixture.fractions": 2, "grid.nz": 2, "cell": 10}
+    assert ds["mixture.fractions"].values.tolist() == ["[0.2, 0.8]", "[0.5, 0.5]"]
+    assert (ds.status == "ok").all() and ds.attrs["computed"] == 4
+    single = pm.segregation_time(BI.replace(fractions=(0.5, 0.5), nz=8))
+    assert ds.segregation_time.sel({"grid.nz": 8}).values[1] == single
+    assert np.isnan(ds.sbar.sel({"grid.nz": 8}).values[:, 8:]).all()  # padded beyond nz = 8
+    assert (ds.steps > 0).all() and (ds.mass_error < 1e-12).all()
+
+
+def test_zip_and_solve_settings_sweep():
+    ds = pm.sweep(BI, {"method": ["tvd", "cvode"], "rtol": [None, 1e-6]}, zip=True, outputs=["t_final"],
+                  workers=0)
+    assert dict(ds.sizes) == {"point": 2}
+    assert ds.method.values.tolist() == ["tvd", "cvode"] and (ds.status == "ok").all()
+    cfl = pm.sweep(BI, {"cfl": [0.4, 0.2]}, outputs=["t_final"], workers=0)
+    assert cfl.steps.values[1] > 1.9 * cfl.steps.values[0]
+
+
+@pytest.mark.parametrize("vary, options, message", [
+    ({"physics.X": [1]}, {}, "physics.X: not a scene key or solve setting"),
+    ({"physics.C": 1.0}, {}, "physics.C: the values to sweep must be a list"),
+    ({"physics.C": [1.0], "grid.nz": [8, 9]}, {"zip": True}, "zipped lists must have equal lengths"),
+    ({"physics.C": [-1.0]}, {}, "physics.C: must be"),
+    ({"method": ["nope"]}, {}, "method: unknown method 'nope'"),
+    ({"physics.C": [1.0]}, {"outputs": ["speed"]}, "outputs: unknown quantity 'speed'"),
+    ({"physics.C": [1.0]}, {"resume": True}, "resume: needs the store"),
+    ({"physics.C": [1.0]}, {"workers": -1}, "workers: a number of worker processes"),
+    ({"physics.C": [1.0]}, {"workers": 0, "timeout": 1.0}, "timeout: needs worker processes"),
+])
+def test_bad_input_is_one_clear_error_before_any_work(vary, options, message, tmp_path):
+    with pytest.raises(ValueError, match=message):
+        pm.sweep(BI, vary, store=tmp_path / "s" if "resume" not in options else None, **options)
+    assert not (tmp_path / "s").exists()
+
+
+def test_worker_processes_agree_contain_a_crash_and_time_out(in_process):
+    ds = pm.sweep(BI, VARY, outputs=["segregation_time", "sbar", "mass_error"], workers=2)
+    assert without_timing(ds).identical(without_timing(in_process))
+    crashed = pm.sweep(BI, {"grid.nz": [8, 10]}, outputs={"x": crash}, workers=2)
+    assert crashed.status.values.tolist() == ["crashed", "crashed"]
+    assert "exit status 7" in str(crashed.message.values[0])
+    mixed = pm.sweep(BI.replace(t_end=40.0), {"grid.nz": [8, 600]}, outputs=["t_final"], workers=2, timeout=2.0)
+    assert mixed.status.values.tolist() == ["ok", "timeout"]
+    assert mixed.t_final.values[0] == 40.0 and np.isnan(mixed.t_final.values[1])
+
+
+def test_resume_recomputes_only_missing_points(in_process, tmp_path):
+    store = tmp_path / "points"
+    first = pm.sweep(BI, VARY, outputs=["segregation_time", "sbar", "mass_error"], workers=0, store=store)
+    assert len(list(store.glob("point-*.nc"))) == 4
+    again = pm.sweep(BI, VARY, outputs=["segregation_time", "sbar", "mass_error"], workers=0, store=store,
+                     resume=True)
+    assert (again.attrs["computed"], again.attrs["loaded"]) == (0, 4)
+    first.attrs, again.attrs = {}, {}
+    assert again.identical(first)  # timings too: every point was read back
+    (store / "point-00002.nc").unlink()
+    partly = pm.sweep(BI, VARY, outputs=["segregation_time", "sbar", "mass_error"], workers=0, store=store,
+                      resume=True)
+    assert (partly.attrs["computed"], partly.attrs["loaded"]) == (1, 3)
+    assert without_timing(partly).identical(without_timing(in_process))
+    # another scene does other work: nothing stored is reused
+    other = pm.sweep(BI.replace(C=0.5), VARY, outputs=["segregation_time", "sbar", "mass_error"], workers=0,
+                     store=store, resume=True)
+    assert other.attrs["loaded"] == 0
+
+
+def test_killed_sweep_resumes_without_recomputing(tmp_path):
+    script = tmp_path / "run.py"
+    script.write_text(textwrap.dedent(f"""
+        import sys, time
+        import polyseg_mol as pm
+
+        def slow(result):
+            time.sleep(0.4)
+            return result.t[-1]
+
+        ds = pm.sweep(pm.Scene.builtin("fig4b").replace(nz=8), {{"physics.C": [0.5, 1.0, 1.5, 2.0, 2.5, 3.0]}},
+                      outputs={{"t": slow}}, workers=0, store={str(tmp_path / 'points')!r},
+                      resume=len(sys.argv) > 1)
+        print(ds.attrs["computed"], ds.attrs["loaded"], ds.t.values.tolist())
+    """))
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while len(list((tmp_path / "points").glob("point-*.nc"))) < 2 and time.time() < deadline:
+        time.sleep(0.05)
+    proc.kill()
+    proc.wait()
+    finished = len(list((tmp_path / "points").glob("point-*.nc")))
+    assert 2 <= finished < 6
+    out = subprocess.run([sys.executable, str(script), "resume"], capture_output=True, text=True, check=True)
+    computed, loaded, t = out.stdout.split(maxsplit=2)
+    assert (int(computed), int(loaded)) == (6 - finished, finished)
+    assert len(list((tmp_path / "points").glob(".*.tmp"))) == 0
+
+
+def test_dask_local_cluster_gives_the_same_numbers_and_contains_a_crash(in_process):
+    pytest.importorskip("distributed")
+    ds = pm.sweep(BI, VARY, outputs=["segregation_time", "sbar", "mass_error"], scheduler="local", workers=2)
+    assert ds.attrs["executor"] == "dask"
+    assert without_timing(ds).identical(without_timing(in_process))
+    crashed = pm.sweep(BI, {"grid.nz": [8]}, outputs={"x": crash}, scheduler="local", workers=1)
+    assert crashed.status.values.tolist() == ["crashed"]
