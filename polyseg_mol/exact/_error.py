@@ -123,7 +123,13 @@ def error(reference, result, *, quantity: str = "phi", times=None) -> ErrorNorms
         e = e[..., None]
     else:
         weights = w
-    l1 = np.sum(np.abs(e) * weights, axis=(1, 2)) * dz
-    l2 = np.sqrt(np.sum(e**2 * weights, axis=(1, 2)) * dz)
-    return ErrorNorms(t=chosen, l1_t=l1, l2_t=l2, max_t=np.max(np.abs(e), axis=(1, 2)), quantity=quantity,
-                      reference=reference.name)
+    l1, l2, top = field_norms(e, weights, dz)
+    return ErrorNorms(t=chosen, l1_t=l1, l2_t=l2, max_t=top, quantity=quantity, reference=reference.name)
+
+
+def field_norms(e, weights, dz):
+    """``(L1, L2, max)`` of errors ``e`` (..., nz, ns) over their last two axes (see the module docstring)."""
+    e = np.asarray(e, dtype=float)
+    l1 = np.sum(np.abs(e) * weights, axis=(-2, -1)) * dz
+    l2 = np.sqrt(np.sum(e**2 * weights, axis=(-2, -1)) * dz)
+    return l1, l2, np.max(np.abs(e), axis=(-2, -1))

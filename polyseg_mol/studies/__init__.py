@@ -3,7 +3,8 @@
 See ``docs/studies.md``.
 """
 
+from ._convergence import Convergence, convergence
 from ._sweep import sweep
 from ._worker import QUANTITIES, STATUSES
 
-__all__ = ["QUANTITIES", "STATUSES", "sweep"]
+__all__ = ["QUANTITIES", "STATUSES", "Convergence", "convergence", "sweep"]

@@ -14,7 +14,7 @@ from ._worker import check_quantities
 
 STAT_NAMES = ("steps", "rejected_steps", "rhs_evals", "jac_evals", "linear_solves", "wall_time", "compile_time")
 #: extra dimension names of the built-in profiles
-PROFILE_DIMS = {"sbar": ("cell",), "phi": ("output", "cell", "class")}
+PROFILE_DIMS = {"sbar": ("cell",), "phi": ("output", "cell", "class"), "t": ("output",)}
 
 
 def sweep(scene, vary, *, method="tvd", outputs=None, zip=False, workers=None, scheduler=None,  # noqa: A002

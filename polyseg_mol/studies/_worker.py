@@ -24,10 +24,12 @@ SCALARS = {
     "min_phi": lambda r: float(np.min(r.phi)),
     "t_final": lambda r: float(r.t[-1]),
 }
-#: profiles of a Result, by name: ``sbar`` at the last output (nz,), the whole ``phi`` (nt, nz, ns)
+#: profiles of a Result, by name: ``sbar`` at the last output (nz,), the whole ``phi`` (nt, nz, ns),
+#: the output times ``t`` (nt,)
 PROFILES = {
     "sbar": lambda r: r.sbar[-1],
     "phi": lambda r: r.phi,
+    "t": lambda r: r.t,
 }
 QUANTITIES = ("segregation_time", *SCALARS, *PROFILES)
 STEADY_TOL = 0.01  # the paper's criterion, for segregation_time

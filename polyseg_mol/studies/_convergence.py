@@ -1,0 +1,213 @@
+"""Convergence studies: errors and observed orders under refinement of ``nz``, ``ns``, ``cfl`` or ``rtol``.
+
+Levels run as one :func:`~polyseg_mol.sweep`.  With a reference (an exact
+solution of :mod:`polyseg_mol.exact`, a fine :class:`~polyseg_mol.Result`
+or a number), level ``k``'s error is ``||q_k - q_ref||``; without one it is
+the difference with the next finer level, ``||q_k - q_{k+1}||``
+(self-convergence).  Fields are compared on the coarser grid after the
+conservative transfer of :mod:`._transfer`.  Between levels refined by
+``r = h_k / h_{k+1}``:
+
+- observed order ``p = log(e_k / e_{k+1}) / log r``;
+- for a scalar quantity without reference, Richardson's extrapolation from
+  three levels, ``q_ext = q_{k+2} + (q_{k+2} - q_{k+1}) / (r^p - 1)``;
+- without reference, Roache's grid convergence index of the finer level of
+  a pair, ``GCI = Fs |e_rel| / (r^p - 1)``, ``Fs = 1.25`` (three or more
+  levels), ``e_rel`` the difference relative to the finer value (its norm);
+- ``asymptotic``: whether this order is within 15 % of the next one (the
+  last order is compared with the one before).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..exact._error import field_norms
+from ._sweep import sweep
+from ._transfer import coarsen
+
+REFINE = {"nz": "grid.nz", "ns": "sizes.ns", "cfl": "cfl", "rtol": "rtol"}
+NORMS = ("l1", "l2", "max")
+FIELDS = ("phi", "sbar")
+ASYMPTOTIC = 0.15
+
+
+@dataclass
+class Convergence:
+    """A convergence study's table (a ``pandas.DataFrame``, one row per level) and its setting."""
+
+    table: object
+    refined: str
+    quantity: str
+    norm: str
+    reference: str
+
+    def plot(self, path, expected=(1, 2, 3)):
+        """Log-log error against ``h``, with reference slopes ``expected``; returns the path."""
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        t = self.table.dropna(subset=["error"])
+        fig = Figure(figsize=(5, 4), constrained_layout=True)
+        FigureCanvasAgg(fig)
+        ax = fig.add_subplot()
+        ax.loglog(t["h"], t["error"], "o-k", label=f"{self.quantity}, {self.norm}")
+        if len(t):
+            h0, e0 = float(t["h"].iloc[0]), float(t["error"].iloc[0])
+            for p in expected:
+                ax.loglog(t["h"], e0 * (t["h"] / h0) ** p, ":", label=f"order {p}")
+        ax.set(xlabel=self.refined, ylabel=f"error ({self.reference})")
+        ax.legend(fontsize=8)
+        fig.savefig(path)
+        return path
+
+
+def _values(scene, ds, key, levels, quantity, times):
+    """Each level's ``phi`` (times, nz, ns) at the compared outputs (default its last), or its scalar."""
+    out = []
+    for k, level in enumerate(levels):
+        if quantity in FIELDS:
+            nz = int(level) if key == "nz" else scene.nz
+            ns = int(level) if key == "ns" else scene.n_sizes
+            t = ds["t"].values[k]
+            t = t[~np.isnan(t)]
+            rows = [t.size - 1] if times is None else [int(np.argmin(np.abs(t - ti))) for ti in times]
+            out.append(ds["phi"].values[k][rows][:, :nz, :ns])
+        else:
+            out.append(float(np.asarray(ds["q"].values[k]).reshape(-1)[0]))
+    return out
+
+
+def convergence(scene, refine, *, method="tvd", quantity="phi", norm="l1", reference=None, times=None,
+                workers=0, scheduler=None, **solve_options) -> Convergence:
+    """Errors and observed orders of ``quantity`` as ``refine`` refines.
+
+    Parameters
+    ----------
+    scene : Scene
+    refine : dict
+        One of ``{"nz": [...]}``, ``{"ns": [...]}`` (integer factors), ``{"cfl": [...]}``,
+        ``{"rtol": [...]}`` (``atol = rtol / 100``), coarse to fine.
+    method : str
+    quantity : {"phi", "sbar", "segregation_time"} or callable
+        A callable of a Result gives a scalar.
+    norm : {"l1", "l2", "max"}
+        For fields: over z and s (weights ``ds``), the largest over ``times``.
+    reference : exact reference, Result, float or None
+        None: self-convergence with Richardson extrapolation.
+    times : sequence of float, optional
+        Output times compared (default each level's last output: its steady
+        state when ``steady_tol`` is given).
+    workers, scheduler
+        As for :func:`~polyseg_mol.sweep` (default in this process).
+    **solve_options
+        Passed to every solve.
+    """
+    import pandas as pd
+
+    if not isinstance(refine, dict) or len(refine) != 1 or next(iter(refine)) not in REFINE:
+        raise ValueError(f"refine: one of {', '.join(f'{{{k!r}: [...]}}' for k in REFINE)}, got {refine!r}")
+    if norm not in NORMS:
+        raise ValueError(f"norm: one of {', '.join(NORMS)}, got {norm!r}")
+    key, levels = next(iter(refine.items()))
+    levels = list(levels)
+    if len(levels) < 2:
+        raise ValueError(f"refine: give at least two levels of {key}, got {levels}")
+    if not (callable(quantity) or quantity in (*FIELDS, "segregation_time")):
+        raise ValueError(f"quantity: phi, sbar, segregation_time or a function of a Result, got {quantity!r}")
+    if key == "rtol":
+        vary = {"rtol": levels, "atol": [r / 100 for r in levels]}
+    else:
+        vary = {REFINE[key]: levels}
+    outputs = {"phi": "phi", "t": "t"} if quantity in FIELDS else {"q": quantity}
+    ds = sweep(scene, vary, method=method, outputs=outputs, zip=True, workers=workers, scheduler=scheduler,
+               **solve_options)
+    bad = [str(m) for m, s in zip(ds.message.values, ds.status.values, strict=True) if s != "ok"]
+    if bad:
+        raise RuntimeError(f"convergence: a level failed: {bad[0]}")
+    values = _values(scene, ds, key, levels, quantity, None if times is None else list(times))
+    times = [float(np.nanmax(ds["t"].values[-1]))] if times is None and quantity in FIELDS else times
+    h = [1.0 / lv if key in ("nz", "ns") else float(lv) for lv in levels]
+    if key == "ns":
+        h = [(scene.s_max - scene.s_min) / lv for lv in levels]
+    errors, scale = _errors(scene, key, levels, values, quantity, norm, reference, times)
+    rows = _table(h, values if quantity not in FIELDS else None, errors, scale, reference is None)
+    table = pd.DataFrame({key: levels, "h": h, **rows})
+    name = quantity if isinstance(quantity, str) else getattr(quantity, "__name__", "quantity")
+    ref = "self-convergence" if reference is None else getattr(reference, "name", type(reference).__name__)
+    return Convergence(table=table, refined=key, quantity=name, norm=norm, reference=ref)
+
+
+def _field_norm(e, weights, dz, norm):
+    if e.ndim == 2:  # sbar: (times, nz) -> one class of weight 1
+        e = e[..., None]
+        weights = np.ones(1)
+    return float(np.max(field_norms(e, weights, dz)[NORMS.index(norm)]))
+
+
+def _as_quantity(phi, quantity, s, w):
+    return phi @ (w * s) if quantity == "sbar" else phi
+
+
+def _errors(scene, key, levels, values, quantity, norm, reference, times):
+    """Per level: the error and the size of the finer value it is relative to (for the GCI)."""
+    n = len(levels)
+    errors, scale = [math.nan] * n, [math.nan] * n
+    if quantity not in FIELDS:
+        for k in range(n):
+            if reference is not None:
+                errors[k], scale[k] = abs(values[k] - float(reference)), abs(float(reference))
+            elif k + 1 < n:
+                errors[k], scale[k] = abs(values[k] - values[k + 1]), abs(values[k + 1])
+        return errors, scale
+    from .._mixture import size_classes
+
+    for k, level in enumerate(levels):
+        sc = scene.override({REFINE[key]: level}) if key in ("nz", "ns") else scene
+        sizes = size_classes(sc)
+        s, w = np.asarray(sizes.s), np.asarray(sizes.w)
+        nz, ns = values[k].shape[1:]
+        mine = _as_quantity(values[k], quantity, s, w)
+        if reference is None:
+            if k + 1 == n:
+                continue
+            fine_sizes = size_classes(scene.override({REFINE[key]: levels[k + 1]}) if key in ("nz", "ns") else scene)
+            other = _as_quantity(coarsen(values[k + 1], nz, ns, fine_sizes.w), quantity, s, w)
+        elif hasattr(reference, "cell_averages"):
+            other = _as_quantity(np.stack([reference.cell_averages(nz, t) for t in times]), quantity, s, w)
+        else:
+            at = [int(np.argmin(np.abs(reference.t - t))) for t in times]
+            other = _as_quantity(coarsen(reference.phi[at], nz, ns, reference.weights), quantity, s, w)
+        errors[k] = _field_norm(mine - other, w, 1.0 / nz, norm)
+        scale[k] = _field_norm(other, w, 1.0 / nz, norm)
+    return errors, scale
+
+
+def _table(h, scalars, errors, scale, self_convergence):
+    n = len(h)
+    order, extrapolated, gci = [math.nan] * n, [math.nan] * n, [math.nan] * n
+    fs = 1.25  # Roache's safety factor for three or more levels (orders need three here)
+    pairs = range(n - 2) if self_convergence else range(n - 1)
+    for k in pairs:
+        r = h[k] / h[k + 1]
+        if errors[k] > 0 and errors[k + 1] > 0:
+            p = math.log(errors[k] / errors[k + 1]) / math.log(r)
+            order[k + 1] = p
+            if self_convergence and p > 0:  # for the finer level of the pair (k + 1, k + 2)
+                if scale[k + 1] > 0:
+                    gci[k + 2] = fs * errors[k + 1] / scale[k + 1] / (r**p - 1.0)
+                if scalars is not None:
+                    extrapolated[k + 2] = scalars[k + 2] + (scalars[k + 2] - scalars[k + 1]) / (r**p - 1.0)
+    known = [k for k in range(n) if not math.isnan(order[k])]
+    asymptotic = [None] * n
+    for i, k in enumerate(known):
+        other = order[known[i + 1]] if i + 1 < len(known) else (order[known[i - 1]] if i else math.nan)
+        if not math.isnan(other):
+            asymptotic[k] = abs(order[k] - other) <= ASYMPTOTIC * max(abs(other), 0.1)
+    rows = {"error": errors, "order": order, "gci": gci, "asymptotic": asymptotic}
+    if scalars is not None:
+        rows = {"value": scalars, **rows, "extrapolated": extrapolated}
+    return rows
