@@ -280,7 +280,8 @@ class Scene:
         """Return a copy with fields changed (and validated).
 
         Giving ``sizes`` clears ``s_min``, ``s_max`` and ``ns`` and vice versa,
-        so a sweep can switch between bins and discrete sizes.
+        so a sweep can switch between bins and discrete sizes.  A ``t_end``
+        below some output times (``outputs`` not given) drops them and ends the outputs at ``t_end``.
         """
         unknown = set(changes) - set(_PATHS)
         if unknown:
@@ -292,6 +293,10 @@ class Scene:
             changes = {"sizes": None, **changes}
             for f in _BIN_FIELDS:
                 changes.setdefault(f, getattr(self, f))
+        t_end = changes.get("t_end")
+        if isinstance(t_end, (int, float)) and "outputs" not in changes and self.outputs is not None:
+            if self.outputs[-1] > t_end:
+                changes["outputs"] = (*(t for t in self.outputs if t < t_end), float(t_end))
         return dataclasses.replace(self, **changes)
 
     def override(self, overrides: Mapping[str, Any]) -> Scene:

@@ -15,7 +15,7 @@ import tempfile
 import tomllib
 from pathlib import Path
 
-from . import _integrators
+from . import _cli_studies, _integrators
 from ._errors import SceneError, SolverError
 from ._progress import ProgressBar
 from ._scene import Scene, builtin_scenes
@@ -57,22 +57,13 @@ def _build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="solve a scene and print a summary",
                          description="Solve a scene and print a summary of the result.")
-    run.add_argument("scene", metavar="SCENE", help="built-in scene name or path to a .toml scene file")
-    run.add_argument("--method", default="tvd", help="integrator (see 'polyseg methods'); default tvd")
+    _scene_arguments(run)
     run.add_argument("--out", metavar="FILE.nc", help="write the result to this netCDF file")
-    run.add_argument("--set", dest="overrides", metavar="KEY=VALUE", action="append", default=[],
-                     help="override a scene field, value in TOML syntax (repeatable), "
-                          "e.g. physics.C=0.5, sizes.values=[0.4,1.0], numerics.limiter=minmod")
     run.add_argument("--plot", metavar="FIG.png", help="also draw the Fig. 2 style figure to this file")
-    run.add_argument("--rtol", type=float, help="relative tolerance (adaptive methods only)")
-    run.add_argument("--atol", type=float, help="absolute tolerance (adaptive methods only)")
-    run.add_argument("--cfl", type=float, help="CFL fraction of the stable step (explicit TVD methods)")
-    run.add_argument("--backend", choices=_integrators.BACKENDS,
-                     help="array library of the RHS for cvode, cvode-gmres and scipy-*; default auto")
     cache = run.add_mutually_exclusive_group()
     cache.add_argument("--cache-dir", metavar="DIR", help="directory of the compiled-program cache")
     cache.add_argument("--no-cache", action="store_true", help="neither read nor write compiled programs")
-    run.add_argument("--quiet", "-q", action="store_true", help="print nothing but errors")
+    _cli_studies.add_parsers(sub, _scene_arguments)
 
     sub.add_parser("scenes", help="list the built-in scenes", description="List the built-in scenes.")
     sub.add_parser("methods", help="list the integration methods",
@@ -88,6 +79,21 @@ def _build_parser() -> argparse.ArgumentParser:
                                        "(relocate it with POLYSEG_CACHE_DIR; 'off' turns it off).")
     cache.add_argument("action", choices=("info", "clear"), help="info: where and how big; clear: delete it")
     return parser
+
+
+def _scene_arguments(parser) -> None:
+    """The scene, method, ``--set`` and tolerance options that ``run`` and the study commands share."""
+    parser.add_argument("scene", metavar="SCENE", help="built-in scene name or path to a .toml scene file")
+    parser.add_argument("--method", default="tvd", help="integrator (see 'polyseg methods'); default tvd")
+    parser.add_argument("--set", dest="overrides", metavar="KEY=VALUE", action="append", default=[],
+                        help="override a scene field, value in TOML syntax (repeatable), "
+                             "e.g. physics.C=0.5, sizes.values=[0.4,1.0], numerics.limiter=minmod")
+    parser.add_argument("--rtol", type=float, help="relative tolerance (adaptive methods only)")
+    parser.add_argument("--atol", type=float, help="absolute tolerance (adaptive methods only)")
+    parser.add_argument("--cfl", type=float, help="CFL fraction of the stable step (explicit TVD methods)")
+    parser.add_argument("--backend", choices=_integrators.BACKENDS,
+                        help="array library of the RHS for cvode, cvode-gmres and scipy-*; default auto")
+    parser.add_argument("--quiet", "-q", action="store_true", help="print nothing but errors")
 
 
 # -- input helpers ------------------------------------------------------------
@@ -340,7 +346,7 @@ def _cmd_cache(args) -> int:
 
 
 _COMMANDS = {"run": _cmd_run, "scenes": _cmd_scenes, "methods": _cmd_methods, "plot": _cmd_plot,
-             "cache": _cmd_cache}
+             "cache": _cmd_cache, **_cli_studies.commands(load_scene, parse_overrides, check_writable)}
 
 
 def _one_line(exc) -> str:

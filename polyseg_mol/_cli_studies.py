@@ -1,0 +1,169 @@
+"""The study commands of ``polyseg``: ``sweep`` and ``converge``.
+
+They share ``run``'s scene and ``--set`` handling; the table goes to stdout
+(and to ``--out``'s netCDF file with a CSV of the same stem beside it),
+progress to stderr.  Bad input is one line and exit code 2, before anything
+is written.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+REFERENCES = ("none", "steady", "riemann", "manufactured")
+
+
+def add_parsers(sub, common) -> None:
+    """Register ``sweep`` and ``converge`` on the subparsers ``sub``; ``common(parser)`` adds scene options."""
+    sweep = sub.add_parser("sweep", help="run a scene over swept fields and settings",
+                           description="Run a scene over the product (or --zip) of swept values; one point per "
+                                       "combination, each point's status, statistics and quantities in one table.")
+    common(sweep)
+    sweep.add_argument("--vary", metavar="NAME=[V1,V2,...]", action="append", default=[],
+                       help="a scene key or solve setting and its values as a JSON list (repeatable)")
+    sweep.add_argument("--zip", action="store_true", help="pair the lists instead of taking their product")
+    sweep.add_argument("--outputs", default="segregation_time",
+                       help="comma-separated quantities (segregation_time, mass_error, partition_error, "
+                            "min_phi, t_final, sbar, phi); default segregation_time")
+    sweep.add_argument("--timeout", type=float, help="seconds a point may run")
+    sweep.add_argument("--resume", action="store_true",
+                       help="reuse the points stored beside --out by an earlier, interrupted run")
+    _executor_options(sweep)
+
+    converge = sub.add_parser("converge", help="observed orders under refinement",
+                              description="Errors and observed orders of a quantity as nz, ns, cfl or rtol "
+                                          "is refined.")
+    common(converge)
+    converge.add_argument("--refine", metavar="NAME=V1,V2,...", required=True,
+                          help="nz, ns, cfl or rtol and its levels, coarse to fine")
+    converge.add_argument("--quantity", default="phi", choices=("phi", "sbar", "segregation_time"))
+    converge.add_argument("--norm", default="l1", choices=("l1", "l2", "max"))
+    converge.add_argument("--reference", default="none", choices=REFERENCES,
+                          help="exact reference (polyseg_mol.exact) or none (self-convergence); default none")
+    converge.add_argument("--steady-tol", type=float, help="run each level to this steady criterion")
+    converge.add_argument("--plot", metavar="FIG.png", help="draw the log-log error plot")
+    _executor_options(converge, default_workers=0)
+
+
+def _executor_options(parser, default_workers=None):
+    parser.add_argument("--workers", type=int, default=default_workers,
+                        help="worker processes (0: this process); default " +
+                             ("0" if default_workers == 0 else "one per core"))
+    parser.add_argument("--scheduler", metavar="local|ADDRESS", help="run on dask.distributed")
+    parser.add_argument("--out", metavar="FILE.nc", help="write the table as netCDF, with FILE.csv beside it")
+
+
+def _parse_vary(items) -> dict:
+    vary = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or not name.strip():
+            raise ValueError(f"--vary: expected NAME=[V1, V2, ...], got {item!r}")
+        try:
+            values = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"--vary: the values of {name.strip()} are not a JSON list ({exc.msg})") from None
+        if not isinstance(values, list):
+            raise ValueError(f"--vary: the values of {name.strip()} must be a JSON list, got {text!r}")
+        vary[name.strip()] = values
+    if not vary:
+        raise ValueError("--vary: give at least one NAME=[V1, V2, ...]")
+    return vary
+
+
+def _solve_options(args) -> dict:
+    return {k: getattr(args, k) for k in ("rtol", "atol", "cfl", "backend") if getattr(args, k, None) is not None}
+
+
+def _outputs_of(args, check_writable):
+    if args.out is None:
+        return None, None
+    nc = check_writable(args.out, "--out")
+    csv = check_writable(nc.with_suffix(".csv"), "--out")
+    return nc, csv
+
+
+def _write(table_ds, frame, nc, csv):
+    """Write ``table_ds`` (netCDF) and ``frame`` (CSV) atomically, both or neither."""
+    import tempfile
+
+    written = []
+    try:
+        for path, writer in ((nc, table_ds.to_netcdf), (csv, lambda p: frame.to_csv(p, index=False))):
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+            os.close(fd)
+            written.append(tmp)
+            writer(tmp)
+        for tmp, path in zip(written, (nc, csv), strict=True):
+            os.replace(tmp, path)
+    finally:
+        for tmp in written:
+            Path(tmp).unlink(missing_ok=True)
+
+
+def cmd_sweep(args, load_scene, parse_overrides, check_writable) -> int:
+    from .studies import sweep
+
+    scene = load_scene(args.scene).override(parse_overrides(args.overrides))
+    vary = _parse_vary(args.vary)
+    nc, csv = _outputs_of(args, check_writable)
+    store = None if nc is None else nc.with_name(nc.name + ".points")
+    if args.resume and store is None:
+        raise ValueError("--resume: needs --out (the points are stored beside it)")
+    outputs = [o.strip() for o in args.outputs.split(",") if o.strip()]
+    ds = sweep(scene, vary, method=args.method, outputs=outputs, zip=args.zip, workers=args.workers,
+               scheduler=args.scheduler, timeout=args.timeout, store=store, resume=args.resume,
+               progress=not args.quiet, **_solve_options(args))
+    scalars = [v for v in ds.data_vars if ds[v].dims == ds.status.dims]
+    frame = ds[scalars].to_dataframe().reset_index()
+    if not args.quiet:
+        print(frame.to_string(index=False))
+        print(f"points: {ds.status.size} ({ds.attrs['computed']} computed, {ds.attrs['loaded']} loaded from "
+              f"{store}); status: " + ", ".join(f"{s} {int((ds.status == s).sum())}"
+                                                for s in sorted(set(ds.status.values.ravel()))))
+    if nc is not None:
+        _write(ds, frame, nc, csv)
+    return 0
+
+
+def cmd_converge(args, load_scene, parse_overrides, check_writable) -> int:
+    from . import exact
+    from .studies import convergence
+
+    scene = load_scene(args.scene).override(parse_overrides(args.overrides))
+    name, sep, text = args.refine.partition("=")
+    if not sep:
+        raise ValueError(f"--refine: expected NAME=V1,V2,..., got {args.refine!r}")
+    try:
+        levels = [int(v) if name.strip() in ("nz", "ns") else float(v) for v in text.split(",")]
+    except ValueError:
+        raise ValueError(f"--refine: levels must be numbers, got {text!r}") from None
+    nc, csv = _outputs_of(args, check_writable)
+    plot = check_writable(args.plot, "--plot") if args.plot else None
+    reference = {"none": lambda s: None, "steady": exact.steady_state, "riemann": exact.riemann,
+                 "manufactured": exact.manufactured}[args.reference](scene)
+    options = _solve_options(args)
+    if args.steady_tol is not None:
+        options["steady_tol"] = args.steady_tol
+    study = convergence(scene, {name.strip(): levels}, method=args.method, quantity=args.quantity,
+                        norm=args.norm, reference=reference, workers=args.workers, scheduler=args.scheduler,
+                        **options)
+    if not args.quiet:
+        print(f"{args.quantity}, {args.norm} norm, {study.reference}, method {args.method}")
+        print(study.table.to_string(index=False))
+    if nc is not None:
+        import xarray as xr
+
+        _write(xr.Dataset.from_dataframe(study.table), study.table, nc, csv)
+    if plot is not None:
+        study.plot(plot)
+    return 0
+
+
+def commands(load_scene, parse_overrides, check_writable) -> dict:
+    """The command functions, bound to ``cli``'s scene and output helpers."""
+    bind = lambda f: lambda args: f(args, load_scene, parse_overrides, check_writable)  # noqa: E731
+    return {"sweep": bind(cmd_sweep), "converge": bind(cmd_converge)}
+

@@ -1,0 +1,60 @@
+"""polyseg sweep and polyseg converge: tables, files beside --out, resume, and bad input (exit 2, nothing written)."""
+
+import csv
+
+import pytest
+import xarray as xr
+
+from polyseg_mol.cli import main
+
+
+def test_sweep_writes_table_store_and_resumes(tmp_path, capsys):
+    out = tmp_path / "f4.nc"
+    argv = ["sweep", "fig4b", "--set", "grid.nz=8", "--vary", "mixture.fractions=[[0.2, 0.8], [0.5, 0.5]]",
+            "--workers", "0", "--out", str(out)]
+    assert main(argv) == 0
+    first = capsys.readouterr().out
+    assert "segregation_time" in first and "(2 computed, 0 loaded" in first
+    rows = list(csv.DictReader(open(out.with_suffix(".csv"))))
+    assert [r["status"] for r in rows] == ["ok", "ok"] and float(rows[1]["segregation_time"]) > 0
+    assert len(list((tmp_path / "f4.nc.points").glob("point-*.nc"))) == 2
+    assert main([*argv, "--resume"]) == 0
+    assert "(0 computed, 2 loaded" in capsys.readouterr().out
+    ds = xr.open_dataset(out)
+    assert ds.status.values.tolist() == ["ok", "ok"]
+    ds.close()
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--vary", "physics.C=0.5"], "--vary: the values of physics.C must be a JSON list"),
+    (["--vary", "physics.C=[0.5"], "--vary: the values of physics.C are not a JSON list"),
+    (["--vary", "physics.Q=[1]"], "physics.Q: not a scene key or solve setting"),
+    (["--vary", "physics.C=[1]", "--resume"], "--resume: needs --out"),
+])
+def test_sweep_bad_input(extra, message, tmp_path, capsys):
+    assert main(["sweep", "fig4b", "--workers", "0", *extra]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1 and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_converge_reports_orders_and_writes_them(tmp_path, capsys):
+    out = tmp_path / "conv.nc"
+    assert main(["converge", "paper-fig2", "--refine", "cfl=0.8,0.4,0.2", "--method", "tvd", "--set",
+                 "time.t_end=1", "--set", "numerics.limiter=vanalbada", "--out", str(out),
+                 "--plot", str(tmp_path / "conv.png")]) == 0
+    assert "self-convergence" in capsys.readouterr().out
+    rows = list(csv.DictReader(open(out.with_suffix(".csv"))))
+    assert "order" in rows[0] and abs(float(rows[1]["order"]) - 1.0) < 0.1
+    assert (tmp_path / "conv.png").stat().st_size > 0 and out.exists()
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--refine", "dz=1,2"], "refine: one of"),
+    (["--refine", "nz=a,b"], "--refine: levels must be numbers"),
+    (["--refine", "nz=10,20", "--reference", "riemann"], "Riemann solution"),
+])
+def test_converge_bad_input(extra, message, tmp_path, capsys):
+    assert main(["converge", "paper-fig2", "--out", str(tmp_path / "c.nc"), *extra]) == 2
+    assert message in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
