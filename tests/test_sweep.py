@@ -26,7 +26,7 @@ def slow_sbar(result):
 
 
 def without_timing(ds):
-    out = ds.drop_vars(["wall_time", "compile_time"])
+    out = ds.drop_vars(["wall_time", "compile_time", "peak_rss_mb"])
     out.attrs = {}
     return out
 

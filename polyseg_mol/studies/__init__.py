@@ -5,6 +5,7 @@ See ``docs/studies.md``.
 
 from ._convergence import Convergence, convergence
 from ._sweep import sweep
+from ._work_precision import WorkPrecision, work_precision
 from ._worker import QUANTITIES, STATUSES
 
-__all__ = ["QUANTITIES", "STATUSES", "Convergence", "convergence", "sweep"]
+__all__ = ["QUANTITIES", "STATUSES", "Convergence", "WorkPrecision", "convergence", "sweep", "work_precision"]

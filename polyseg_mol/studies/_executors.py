@@ -84,9 +84,10 @@ class Processes:
 
     name = "processes"
 
-    def __init__(self, workers=None, timeout=None):
+    def __init__(self, workers=None, timeout=None, fresh=False):
         self.workers = workers or os.cpu_count() or 1
         self.timeout = math.inf if timeout is None else float(timeout)
+        self.fresh = fresh
 
     def run(self, points, quantities, done):
         context = multiprocessing.get_context("spawn")
@@ -108,8 +109,8 @@ class Processes:
                     if record is None:
                         continue
                     k, w.task = w.task, None
-                    if record["status"] in ("crashed", "timeout"):
-                        w.stop(kill=True)
+                    if record["status"] in ("crashed", "timeout") or self.fresh:
+                        w.stop(kill=record["status"] in ("crashed", "timeout"))
                         pool[i] = _Worker(context, quantities)
                     done(k, record)
         finally:
@@ -213,8 +214,10 @@ class Dask:
             return failed("error", f"{type(exc).__name__}: {exc}", elapsed)
 
 
-def executor(workers=None, scheduler=None, timeout=None):
+def executor(workers=None, scheduler=None, timeout=None, fresh=False):
     """The executor for ``workers`` (0: in this process; None: one process per core) and ``scheduler``."""
+    if fresh and (scheduler is not None or workers == 0):
+        raise ValueError("fresh: a new process per point needs local worker processes (workers >= 1)")
     if scheduler is not None:
         if not isinstance(scheduler, str) or not scheduler:
             raise ValueError(f"scheduler: 'local' or a dask scheduler address, got {scheduler!r}")
@@ -223,4 +226,4 @@ def executor(workers=None, scheduler=None, timeout=None):
         raise ValueError(f"workers: a number of worker processes >= 0, got {workers!r}")
     if workers == 0:
         return InProcess(timeout)
-    return Processes(workers, timeout)
+    return Processes(workers, timeout, fresh)

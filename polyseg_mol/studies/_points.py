@@ -4,7 +4,8 @@ A swept name is a scene key (dotted, ``"physics.C"``, or a plain field,
 ``"C"``; ``"limiter"`` is ``numerics.limiter``) or a solve setting:
 ``method``, ``rtol``, ``atol``, ``steady_tol`` or an option of the method
 (``cfl``, ``max_steps``, ``backend``, ...).  Values are numbers, strings,
-booleans or lists (e.g. ``sizes.values``).
+booleans or lists (e.g. ``sizes.values``); a solve setting of None is left
+unset for that point (zipped lists can mix methods that take rtol or cfl).
 """
 
 from __future__ import annotations
@@ -99,6 +100,7 @@ def expand(scene: Scene, vary: dict, *, method: str, solve: dict, zipped: bool =
     for index, values in combos:
         overrides = {n: v for n, v in zip(names, values, strict=True) if classify(n) == "scene"}
         settings = {**solve, **{n: v for n, v in zip(names, values, strict=True) if classify(n) == "solve"}}
+        settings = {k: v for k, v in settings.items() if v is not None}  # None: not set for this point
         point_method = settings.pop("method", method)
         get_integrator(point_method)
         point_scene = scene.override(overrides) if overrides else scene

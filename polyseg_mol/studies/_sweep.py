@@ -12,13 +12,14 @@ from ._points import expand, label
 from ._store import PointStore
 from ._worker import check_quantities
 
-STAT_NAMES = ("steps", "rejected_steps", "rhs_evals", "jac_evals", "linear_solves", "wall_time", "compile_time")
+STAT_NAMES = ("steps", "rejected_steps", "rhs_evals", "jac_evals", "linear_solves", "wall_time", "compile_time",
+              "peak_rss_mb")
 #: extra dimension names of the built-in profiles
 PROFILE_DIMS = {"sbar": ("cell",), "phi": ("output", "cell", "class"), "t": ("output",)}
 
 
 def sweep(scene, vary, *, method="tvd", outputs=None, zip=False, workers=None, scheduler=None,  # noqa: A002
-          timeout=None, store=None, resume=False, progress=False, **solve_options):
+          timeout=None, store=None, resume=False, progress=False, fresh=False, **solve_options):
     """Run ``scene`` over swept fields and settings; return one labelled ``xarray.Dataset``.
 
     Parameters
@@ -53,6 +54,9 @@ def sweep(scene, vary, *, method="tvd", outputs=None, zip=False, workers=None, s
         Load the points already in ``store`` instead of recomputing them.
     progress : bool
         A progress bar over points on stderr (drawn on a terminal only).
+    fresh : bool
+        A new worker process for every point (local processes only), so that
+        ``peak_rss_mb`` is that point's peak (imports included).
     **solve_options
         Passed to :func:`polyseg_mol.solve` for every point.
 
@@ -61,7 +65,8 @@ def sweep(scene, vary, *, method="tvd", outputs=None, zip=False, workers=None, s
     xarray.Dataset
         Per point: ``status`` (``ok``, ``solver_error``, ``error``, ``timeout``,
         ``crashed``), ``message``, the statistics (``steps`` ... ``wall_time``,
-        ``compile_time``; NaN where a method or a failed point has none) and
+        ``compile_time``, and ``peak_rss_mb``: the peak resident memory of the
+        process that ran the point, so far; NaN where a method or a failed point has none) and
         the quantities (NaN for a failed point).  Attribute ``computed`` is
         the number of points run, ``loaded`` the number read from ``store``.
     """
@@ -71,7 +76,7 @@ def sweep(scene, vary, *, method="tvd", outputs=None, zip=False, workers=None, s
     names, axes, points = expand(scene, vary, method=method, solve=solve_options, zipped=zip)
     if resume and store is None:
         raise ValueError("resume: needs the store directory the earlier run wrote")
-    run = make_executor(workers, scheduler, timeout)
+    run = make_executor(workers, scheduler, timeout, fresh)
     saved = PointStore(store) if store is not None else None
     records = [None] * len(points)
     if saved is not None and resume:

@@ -56,6 +56,18 @@ def check_quantities(outputs) -> dict:
     return chosen
 
 
+def peak_rss_mb() -> float:
+    """The process's peak resident memory so far in MB (NaN where the OS does not say)."""
+    try:
+        import resource
+    except ImportError:  # not on Windows
+        return math.nan
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    import sys
+
+    return peak / 2**20 if sys.platform == "darwin" else peak / 2**10
+
+
 def failed(status: str, message: str, wall_time: float = math.nan) -> dict:
     """The record of a point that produced no result."""
     return {"status": status, "message": message, "stats": {"wall_time": wall_time}, "values": {}}
@@ -86,6 +98,7 @@ def run_point(point, quantities: dict) -> dict:
             else:
                 values[name] = np.asarray(PROFILES[spec](result), dtype=float)
         stats = {k: (math.nan if v is None else float(v)) for k, v in result.stats.items()}
+        stats["peak_rss_mb"] = peak_rss_mb()
         return {"status": "ok", "message": "", "stats": stats, "values": values}
     except SolverError as exc:
         out = failed("solver_error", str(exc), time.perf_counter() - start)

@@ -1,0 +1,166 @@
+"""Work-precision: error against cost for several methods over their accuracy settings.
+
+Adaptive methods run over ``rtol`` (``atol = atol_ratio * rtol``), explicit
+ones over ``cfl``.  Every (method, setting) point runs ``repeats`` times in
+rounds, the methods interleaved within each round so that machine load hits
+all of them alike; the first round gives every point a fresh worker process,
+so that its ``peak_rss_mb`` is its own.  Wall time excludes compilation
+(``compile_time`` is reported apart); the table has the minimum and the
+median over the rounds.  The error is that of the last output against the
+reference (an exact solution, a Result, or by default a tight ``cvode`` run
+at rtol 1e-11), in the chosen norm over z and s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._integrators import get_integrator
+from ..exact._error import field_norms
+from ._sweep import sweep
+
+DEFAULT_RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
+DEFAULT_CFLS = (0.8, 0.4, 0.2, 0.1)
+REFERENCE = {"method": "cvode", "rtol": 1e-11, "atol": 1e-14}
+NORMS = ("l1", "l2", "max")
+
+
+@dataclass
+class WorkPrecision:
+    """The work-precision table (pandas DataFrame, one row per method and setting) and its summaries."""
+
+    table: object
+    norm: str
+
+    @property
+    def pareto(self):
+        """Rows not beaten in both error and minimum wall time by another row."""
+        t = self.table[self.table["status"] == "ok"].sort_values("wall_min")
+        best = math.inf
+        keep = []
+        for i, row in t.iterrows():
+            if row["error"] < best:
+                keep.append(i)
+                best = row["error"]
+        return self.table.loc[keep]
+
+    def cost_at(self, error: float) -> dict:
+        """Each method's minimum wall time at ``error``, interpolated in log-log between its points (NaN
+        where its errors do not bracket it)."""
+        out = {}
+        for method, rows in self.table[self.table["status"] == "ok"].groupby("method", sort=False):
+            e, w = np.log(rows["error"].to_numpy()), np.log(rows["wall_min"].to_numpy())
+            order = np.argsort(e)
+            e, w = e[order], w[order]
+            target = math.log(error)
+            out[method] = float(np.exp(np.interp(target, e, w))) if e[0] <= target <= e[-1] else math.nan
+        return out
+
+    def plot(self, path):
+        """Log error against log wall time, one line per method; returns the path."""
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=(6, 4.5), constrained_layout=True)
+        FigureCanvasAgg(fig)
+        ax = fig.add_subplot()
+        for method, rows in self.table[self.table["status"] == "ok"].groupby("method", sort=False):
+            ax.loglog(rows["wall_min"], rows["error"], "o-", label=method)
+        ax.set(xlabel="wall time, minimum over repeats (s, compilation apart)", ylabel=f"error ({self.norm})")
+        ax.legend(fontsize=7)
+        fig.savefig(path)
+        return path
+
+
+def _settings(methods, settings):
+    chosen = {}
+    for m in methods:
+        cls = get_integrator(m)
+        given = (settings or {}).get(m)
+        name = "rtol" if cls.adaptive else "cfl"
+        values = list(given) if given is not None else list(DEFAULT_RTOLS if cls.adaptive else DEFAULT_CFLS)
+        if not values:
+            raise ValueError(f"settings: method {m!r} needs at least one {name}")
+        chosen[m] = (name, values)
+    return chosen
+
+
+def work_precision(scene, methods, *, settings=None, reference=None, repeats=3, norm="max", atol_ratio=1e-3,
+                   workers=1, **solve_options) -> WorkPrecision:
+    """Error against wall time of ``methods`` over their accuracy settings on ``scene``.
+
+    Parameters
+    ----------
+    scene : Scene
+    methods : sequence of str
+    settings : dict, optional
+        ``{method: [rtol or cfl values]}``; default rtol 1e-3 ... 1e-8, cfl 0.8 ... 0.1.
+    reference : exact reference, Result or None
+        Default: ``cvode`` at rtol 1e-11, atol 1e-14.
+    repeats : int
+        Rounds; the table gives the minimum and median wall time over them.
+    norm : {"l1", "l2", "max"}
+    atol_ratio : float
+        ``atol = atol_ratio * rtol`` for adaptive methods.
+    workers : int
+        Worker processes per round (1 keeps the timings free of contention).
+    """
+    import pandas as pd
+
+    if norm not in NORMS:
+        raise ValueError(f"norm: one of {', '.join(NORMS)}, got {norm!r}")
+    if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
+        raise ValueError(f"repeats: a positive integer, got {repeats!r}")
+    chosen = _settings(list(methods), settings)
+    depth = max(len(v) for _, v in chosen.values())
+    plan = [(m, name, values[k]) for k in range(depth) for m, (name, values) in chosen.items() if k < len(values)]
+    vary = {"method": [m for m, _, _ in plan],
+            "rtol": [v if n == "rtol" else None for _, n, v in plan],
+            "atol": [v * atol_ratio if n == "rtol" else None for _, n, v in plan],
+            "cfl": [v if n == "cfl" else None for _, n, v in plan]}
+    rounds = [sweep(scene, vary, zip=True, outputs=["phi", "t"], workers=workers, fresh=(r == 0 and workers > 0),
+                    **solve_options) for r in range(repeats)]
+    final = _reference_state(scene, reference, solve_options)
+    rows = []
+    for k, (m, name, value) in enumerate(plan):
+        first = rounds[0].isel(point=k)
+        status = str(first.status.values)
+        error = math.nan
+        if status == "ok":
+            t = first["t"].values[~np.isnan(first["t"].values)]
+            phi = first["phi"].values[t.size - 1][: scene.nz, : scene.n_sizes]
+            e = phi - (final(t[-1]))
+            error = float(field_norms(e, np.asarray(_weights(scene)), 1.0 / scene.nz)[NORMS.index(norm)])
+        walls = np.array([float(r.wall_time.values[k]) for r in rounds])
+        rows.append({"method": m, "setting": name, "value": value, "status": status, "error": error,
+                     "wall_min": float(np.nanmin(walls)) if np.any(np.isfinite(walls)) else math.nan,
+                     "wall_median": float(np.nanmedian(walls)) if np.any(np.isfinite(walls)) else math.nan,
+                     "compile_time": float(first.compile_time.values), "steps": float(first.steps.values),
+                     "rhs_evals": float(first.rhs_evals.values), "jac_evals": float(first.jac_evals.values),
+                     "linear_solves": float(first.linear_solves.values),
+                     "peak_rss_mb": float(first.peak_rss_mb.values), "message": str(first.message.values)})
+    order = {m: i for i, m in enumerate(chosen)}
+    table = pd.DataFrame(rows).sort_values(["method", "value"], key=lambda c: c.map(order) if c.name == "method"
+                                           else -c, kind="stable").reset_index(drop=True)
+    return WorkPrecision(table=table, norm=norm)
+
+
+def _weights(scene):
+    from .._mixture import size_classes
+
+    return size_classes(scene).w
+
+
+def _reference_state(scene, reference, solve_options):
+    """``t -> phi`` of the reference at the last output."""
+    if reference is not None and hasattr(reference, "cell_averages"):
+        return lambda t: reference.cell_averages(scene.nz, t)
+    if reference is None:
+        from .. import solve
+
+        options = {k: v for k, v in solve_options.items() if k in ("steady_tol", "t_eval")}
+        reference = solve(scene, **REFERENCE, **options)
+    return lambda t: reference.phi[int(np.argmin(np.abs(reference.t - t)))]
