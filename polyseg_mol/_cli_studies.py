@@ -1,4 +1,4 @@
-"""The study commands of ``polyseg``: ``sweep`` and ``converge``.
+"""The study commands of ``polyseg``: ``sweep``, ``converge`` and ``compare`` (work-precision).
 
 They share ``run``'s scene and ``--set`` handling; the table goes to stdout
 (and to ``--out``'s netCDF file with a CSV of the same stem beside it),
@@ -45,6 +45,20 @@ def add_parsers(sub, common) -> None:
     converge.add_argument("--steady-tol", type=float, help="run each level to this steady criterion")
     converge.add_argument("--plot", metavar="FIG.png", help="draw the log-log error plot")
     _executor_options(converge, default_workers=0)
+
+    compare = sub.add_parser("compare", help="work-precision of several methods",
+                             description="Error against wall time of several methods over their rtol "
+                                         "(adaptive) or cfl (explicit) values.")
+    common(compare)
+    compare.add_argument("--methods", required=True, help="comma-separated method names")
+    compare.add_argument("--rtols", help="comma-separated rtol values of the adaptive methods")
+    compare.add_argument("--cfls", help="comma-separated cfl values of the explicit methods")
+    compare.add_argument("--repeats", type=int, default=3, help="timing rounds; default 3")
+    compare.add_argument("--norm", default="max", choices=("l1", "l2", "max"))
+    compare.add_argument("--reference", default="none", choices=REFERENCES,
+                         help="exact reference, or none: cvode at rtol 1e-11")
+    compare.add_argument("--plot", metavar="FIG.png", help="draw the work-precision diagram")
+    compare.add_argument("--out", metavar="FILE.nc", help="write the table as netCDF, with FILE.csv beside it")
 
 
 def _executor_options(parser, default_workers=None):
@@ -129,7 +143,6 @@ def cmd_sweep(args, load_scene, parse_overrides, check_writable) -> int:
 
 
 def cmd_converge(args, load_scene, parse_overrides, check_writable) -> int:
-    from . import exact
     from .studies import convergence
 
     scene = load_scene(args.scene).override(parse_overrides(args.overrides))
@@ -142,8 +155,7 @@ def cmd_converge(args, load_scene, parse_overrides, check_writable) -> int:
         raise ValueError(f"--refine: levels must be numbers, got {text!r}") from None
     nc, csv = _outputs_of(args, check_writable)
     plot = check_writable(args.plot, "--plot") if args.plot else None
-    reference = {"none": lambda s: None, "steady": exact.steady_state, "riemann": exact.riemann,
-                 "manufactured": exact.manufactured}[args.reference](scene)
+    reference = _reference(args.reference, scene)
     options = _solve_options(args)
     if args.steady_tol is not None:
         options["steady_tol"] = args.steady_tol
@@ -162,8 +174,50 @@ def cmd_converge(args, load_scene, parse_overrides, check_writable) -> int:
     return 0
 
 
+def _numbers(text, option):
+    try:
+        return [float(v) for v in text.split(",")]
+    except ValueError:
+        raise ValueError(f"{option}: comma-separated numbers, got {text!r}") from None
+
+
+def _reference(name, scene):
+    from . import exact
+
+    return {"none": lambda s: None, "steady": exact.steady_state, "riemann": exact.riemann,
+            "manufactured": exact.manufactured}[name](scene)
+
+
+def cmd_compare(args, load_scene, parse_overrides, check_writable) -> int:
+    from ._integrators import get_integrator
+    from .studies import work_precision
+
+    scene = load_scene(args.scene).override(parse_overrides(args.overrides))
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    classes = {m: get_integrator(m) for m in methods}
+    rtols = _numbers(args.rtols, "--rtols") if args.rtols else None
+    cfls = _numbers(args.cfls, "--cfls") if args.cfls else None
+    settings = {m: (rtols if cls.adaptive else cfls) for m, cls in classes.items()
+                if (rtols if cls.adaptive else cfls) is not None}
+    nc, csv = _outputs_of(args, check_writable)
+    plot = check_writable(args.plot, "--plot") if args.plot else None
+    study = work_precision(scene, methods, settings=settings, reference=_reference(args.reference, scene),
+                           repeats=args.repeats, norm=args.norm)
+    shown = study.table.drop(columns=["message"])
+    if not args.quiet:
+        print(shown.to_string(index=False))
+        print("Pareto front: " + ", ".join(f"{r.method} {r.setting}={r.value:g}" for r in study.pareto.itertuples()))
+    if nc is not None:
+        import xarray as xr
+
+        _write(xr.Dataset.from_dataframe(study.table), study.table, nc, csv)
+    if plot is not None:
+        study.plot(plot)
+    return 0
+
+
 def commands(load_scene, parse_overrides, check_writable) -> dict:
     """The command functions, bound to ``cli``'s scene and output helpers."""
     bind = lambda f: lambda args: f(args, load_scene, parse_overrides, check_writable)  # noqa: E731
-    return {"sweep": bind(cmd_sweep), "converge": bind(cmd_converge)}
+    return {"sweep": bind(cmd_sweep), "converge": bind(cmd_converge), "compare": bind(cmd_compare)}
 

@@ -58,3 +58,24 @@ def test_converge_bad_input(extra, message, tmp_path, capsys):
     assert main(["converge", "paper-fig2", "--out", str(tmp_path / "c.nc"), *extra]) == 2
     assert message in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_compare_writes_table_and_picture(tmp_path, capsys):
+    out = tmp_path / "wp.nc"
+    assert main(["compare", "paper-fig2", "--set", "grid.nz=10", "--set", "sizes.ns=4", "--set", "time.t_end=1",
+                 "--methods", "tvd-ssprk3,cvode", "--rtols", "1e-4,1e-6", "--cfls", "0.8,0.4", "--repeats", "1",
+                 "--out", str(out), "--plot", str(tmp_path / "wp.png")]) == 0
+    printed = capsys.readouterr().out
+    assert "Pareto front:" in printed
+    rows = list(csv.DictReader(open(out.with_suffix(".csv"))))
+    assert [(r["method"], float(r["value"])) for r in rows] == [("tvd-ssprk3", 0.8), ("tvd-ssprk3", 0.4),
+                                                               ("cvode", 1e-4), ("cvode", 1e-6)]
+    assert (tmp_path / "wp.png").stat().st_size > 0
+
+
+def test_compare_bad_input(tmp_path, capsys):
+    assert main(["compare", "paper-fig2", "--methods", "tvd,nope", "--out", str(tmp_path / "x.nc")]) == 2
+    assert "method: unknown method 'nope'" in capsys.readouterr().err
+    assert main(["compare", "paper-fig2", "--methods", "cvode", "--rtols", "a"]) == 2
+    assert "--rtols: comma-separated numbers" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
