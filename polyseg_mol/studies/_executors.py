@@ -42,12 +42,15 @@ def _serve(conn, quantities):
     """A worker process: say it is ready (imports done), then run points from ``conn`` until None."""
     import polyseg_mol  # noqa: F401 -- before "ready", so that a point's time is its own
 
-    conn.send("ready")
-    while True:
-        point = conn.recv()
-        if point is None:
-            return
-        conn.send(run_point(point, quantities))
+    try:
+        conn.send("ready")
+        while True:
+            point = conn.recv()
+            if point is None:
+                return
+            conn.send(run_point(point, quantities))
+    except (EOFError, BrokenPipeError, ConnectionResetError):  # the sweep's process is gone
+        return
 
 
 class _Worker:
@@ -127,8 +130,9 @@ class Processes:
             except (EOFError, OSError):
                 pass
         if w.conn in ready or w.process.sentinel in ready:
-            raise RuntimeError(f"a sweep worker process failed to start (exit status {w.process.exitcode}); "
-                               "run the sweep from a script or module, or with workers=0")
+            raise RuntimeError(f"a sweep worker process failed to start (exit status {w.process.exitcode}): "
+                               "workers are spawned and import the main script, so a script must call sweep "
+                               "under 'if __name__ == \"__main__\":'; or use workers=0")
 
     def _outcome(self, w, ready):
         """The record of ``w``'s point if it ended (result, crash or timeout), else None."""
