@@ -10,11 +10,11 @@ from ._model import Model
 from ._result import Result
 from ._scene import Layer, Scene, builtin_scenes
 from ._solve import SteadyStateNotReached, segregation_time, solve
-from .studies import convergence, sweep, work_precision
+from .studies import convergence, stability, sweep, work_precision
 
 __version__ = "0.1.0"
 
 __all__ = ["LIMITERS", "METHODS", "Grid", "Layer", "Model", "Result", "Scene", "SceneError", "SizeClasses",
            "SolverError", "SteadyStateNotReached", "builtin_scenes", "cache", "exact", "reductions",
            "segregation_time", "solve", "studies", "sweep", "convergence",
-           "work_precision"]
+           "work_precision", "stability"]
