@@ -1,4 +1,4 @@
-"""The study commands of ``polyseg``: ``sweep``, ``converge`` and ``compare`` (work-precision).
+"""The study commands of ``polyseg``: ``sweep``, ``converge``, ``compare`` (work-precision), ``stability``.
 
 They share ``run``'s scene and ``--set`` handling; the table goes to stdout
 (and to ``--out``'s netCDF file with a CSV of the same stem beside it),
@@ -59,6 +59,17 @@ def add_parsers(sub, common) -> None:
                          help="exact reference, or none: cvode at rtol 1e-11")
     compare.add_argument("--plot", metavar="FIG.png", help="draw the work-precision diagram")
     compare.add_argument("--out", metavar="FILE.nc", help="write the table as netCDF, with FILE.csv beside it")
+
+    stability = sub.add_parser("stability", help="classify every method on the extreme scenes",
+                               description="Run every method on the built-in extreme scenes and classify each "
+                                           "run (ok, an invariant violated, nan, solver_error, timeout, crashed).")
+    stability.add_argument("--methods", help="comma-separated method names; default eight representative ones")
+    stability.add_argument("--scenes", metavar="NAME;NAME",
+                           help="';'-separated names from the extreme set; default all")
+    stability.add_argument("--timeout", type=float, default=60.0, help="seconds per run; default 60")
+    stability.add_argument("--plot", metavar="FIG.png", help="draw the heat map")
+    stability.add_argument("--quiet", "-q", action="store_true", help="print nothing but errors")
+    _executor_options(stability)
 
 
 def _executor_options(parser, default_workers=None):
@@ -216,8 +227,43 @@ def cmd_compare(args, load_scene, parse_overrides, check_writable) -> int:
     return 0
 
 
+def cmd_stability(args, load_scene, parse_overrides, check_writable) -> int:
+    from ._integrators import get_integrator
+    from .studies import extreme_scenes, stability
+    from .studies._stability import DEFAULT_METHODS
+
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()] if args.methods else list(DEFAULT_METHODS)
+    for m in methods:
+        get_integrator(m)
+    if args.timeout <= 0:
+        raise ValueError(f"--timeout: a positive number of seconds, got {args.timeout}")
+    scenes = extreme_scenes()
+    if args.scenes:
+        names = [n.strip() for n in args.scenes.split(";") if n.strip()]
+        unknown = [n for n in names if n not in scenes]
+        if unknown:
+            raise ValueError(f"--scenes: unknown scene {unknown[0]!r}; the extreme set is: {'; '.join(scenes)}")
+        scenes = {n: scenes[n] for n in names}
+    nc, csv = _outputs_of(args, check_writable)
+    plot = check_writable(args.plot, "--plot") if args.plot else None
+    smap = stability(methods, scenes, timeout=args.timeout, workers=args.workers, scheduler=args.scheduler,
+                     progress=not args.quiet)
+    if not args.quiet:
+        print(smap.grid().to_string())
+        counts = smap.table["class"].value_counts()
+        print("cells: " + ", ".join(f"{c} {n}" for c, n in counts.items()))
+    if nc is not None:
+        import xarray as xr
+
+        _write(xr.Dataset.from_dataframe(smap.table), smap.table, nc, csv)
+    if plot is not None:
+        smap.plot(plot)
+    return 0
+
+
 def commands(load_scene, parse_overrides, check_writable) -> dict:
     """The command functions, bound to ``cli``'s scene and output helpers."""
     bind = lambda f: lambda args: f(args, load_scene, parse_overrides, check_writable)  # noqa: E731
-    return {"sweep": bind(cmd_sweep), "converge": bind(cmd_converge), "compare": bind(cmd_compare)}
+    return {"sweep": bind(cmd_sweep), "converge": bind(cmd_converge), "compare": bind(cmd_compare),
+            "stability": bind(cmd_stability)}
 

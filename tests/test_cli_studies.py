@@ -79,3 +79,18 @@ def test_compare_bad_input(tmp_path, capsys):
     assert main(["compare", "paper-fig2", "--methods", "cvode", "--rtols", "a"]) == 2
     assert "--rtols: comma-separated numbers" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_stability_command(tmp_path, capsys):
+    out = tmp_path / "map.nc"
+    assert main(["stability", "--methods", "tvd,cvode", "--scenes", "nz=3;trace 1e-12", "--timeout", "30",
+                 "--workers", "2", "--out", str(out), "--plot", str(tmp_path / "map.png")]) == 0
+    printed = capsys.readouterr().out
+    assert "cells: ok 3, mass 1" in printed
+    rows = list(csv.DictReader(open(out.with_suffix(".csv"))))
+    # cvode's default atol (1e-9) is far above the trace's volume (1e-12): its mass is not kept
+    assert {(r["scene"], r["method"], r["class"]) for r in rows} == {
+        ("nz=3", "tvd", "ok"), ("nz=3", "cvode", "ok"), ("trace 1e-12", "tvd", "ok"),
+        ("trace 1e-12", "cvode", "mass")}
+    assert main(["stability", "--scenes", "nz=4"]) == 2
+    assert "--scenes: unknown scene 'nz=4'" in capsys.readouterr().err
