@@ -12,7 +12,8 @@ The segregation time t_s is the first time at which the paper's criterion
     ``fig4b`` with ``scene.replace(fractions=(Phi_a, 1 - Phi_a))``.
 
 The criterion is grid dependent, so every curve is computed on the paper's
-grid nz = 20 and on nz = 100.  When a run does not meet the criterion by the
+grid nz = 20 and on nz = 100, each panel as one :func:`polyseg_mol.sweep`
+over the grids and the swept values (a worker process per core).  When a run does not meet the criterion by the
 built-in t_end, t_end is doubled (up to 8 times) and the run repeated; the
 table reports the t_end each point needed.
 
@@ -56,11 +57,17 @@ def seg_time(scene):
     return math.nan, t_end
 
 
-def sweep(base, values, make):
+def sweep(base, key, values, pair):
+    """Segregation times over ``GRIDS`` x ``values`` as one :func:`polyseg_mol.sweep` (a worker per
+    core); a point that misses the criterion by ``t_end`` is run again with ``t_end`` doubled."""
+    ds = pm.sweep(base, {"grid.nz": list(GRIDS), key: [pair(float(v)) for v in values]},
+                  outputs=["segregation_time"], method=METHOD)
     rows = []
-    for nz in GRIDS:
-        for v in values:
-            ts, t_end = seg_time(make(base.replace(nz=nz), float(v)))
+    for i, nz in enumerate(GRIDS):
+        for j, v in enumerate(values):
+            ts, t_end = float(ds.segregation_time.values[i, j]), base.t_end
+            if not math.isfinite(ts):
+                ts, t_end = seg_time(base.override({"grid.nz": nz, key: pair(float(v))}))
             rows.append((nz, float(v), ts, t_end))
     return rows
 
@@ -95,8 +102,8 @@ def main(argv=None):
     sa_scene = pm.Scene.builtin("fig4a")
     pa_scene = pm.Scene.builtin("fig4b")
     start = time.perf_counter()
-    rows_a = sweep(sa_scene, S_A, lambda sc, v: sc.replace(sizes=(v, 1.0)))
-    rows_b = sweep(pa_scene, PHI_A, lambda sc, v: sc.replace(fractions=(v, 1.0 - v)))
+    rows_a = sweep(sa_scene, "sizes.values", S_A, lambda v: [v, 1.0])
+    rows_b = sweep(pa_scene, "mixture.fractions", PHI_A, lambda v: [v, 1.0 - v])
     elapsed = time.perf_counter() - start
 
     print(f"segregation time t_s: first t with int int |dphi/dt| dz ds <= {TOL} (D = {sa_scene.D:g}, "

@@ -121,8 +121,10 @@ def _write(table_ds, frame, nc, csv):
             os.close(fd)
             written.append(tmp)
             writer(tmp)
+        from ._files import publish
+
         for tmp, path in zip(written, (nc, csv), strict=True):
-            os.replace(tmp, path)
+            publish(tmp, path)
     finally:
         for tmp in written:
             Path(tmp).unlink(missing_ok=True)

@@ -161,6 +161,7 @@ class Result:
         from pathlib import Path
 
         from . import _netcdf
+        from ._files import publish
 
         path = Path(path)
         parts = self._dataset_parts()
@@ -168,10 +169,7 @@ class Result:
         os.close(fd)
         try:
             _netcdf.write(tmp, *parts)
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(tmp, 0o666 & ~umask)
-            os.replace(tmp, path)
+            publish(tmp, path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
             raise

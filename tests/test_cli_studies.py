@@ -94,3 +94,18 @@ def test_stability_command(tmp_path, capsys):
         ("trace 1e-12", "cvode", "mass")}
     assert main(["stability", "--scenes", "nz=4"]) == 2
     assert "--scenes: unknown scene 'nz=4'" in capsys.readouterr().err
+
+
+def test_written_files_follow_the_umask(tmp_path, capsys):
+    import os
+    import stat
+
+    out = tmp_path / "s.nc"
+    old = os.umask(0o022)
+    try:
+        assert main(["sweep", "fig4b", "--set", "grid.nz=8", "--vary", "physics.C=[1.0]", "--workers", "0",
+                     "--out", str(out)]) == 0
+    finally:
+        os.umask(old)
+    for path in (out, out.with_suffix(".csv"), next((tmp_path / "s.nc.points").glob("point-*.nc"))):
+        assert stat.S_IMODE(path.stat().st_mode) == 0o644, path

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .._files import publish
+
 
 class PointStore:
     """A directory of finished points."""
@@ -44,7 +46,7 @@ class PointStore:
                     for dim, n in zip(dims, value.shape, strict=True):
                         nc.createDimension(dim, n)
                     nc.createVariable(name, "f8", dims)[...] = value
-            os.replace(tmp, self.path(k))
+            publish(tmp, self.path(k))
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
             raise
