@@ -130,6 +130,17 @@ def _write(table_ds, frame, nc, csv):
             Path(tmp).unlink(missing_ok=True)
 
 
+def _save(study, nc, csv, plot) -> int:
+    """Write a study's table (netCDF and CSV) and its figure, where asked."""
+    if nc is not None:
+        import xarray as xr
+
+        _write(xr.Dataset.from_dataframe(study.table), study.table, nc, csv)
+    if plot is not None:
+        study.plot(plot)
+    return 0
+
+
 def cmd_sweep(args, load_scene, parse_overrides, check_writable) -> int:
     from .studies import sweep
 
@@ -178,13 +189,7 @@ def cmd_converge(args, load_scene, parse_overrides, check_writable) -> int:
     if not args.quiet:
         print(f"{args.quantity}, {args.norm} norm, {study.reference}, method {args.method}")
         print(study.table.to_string(index=False))
-    if nc is not None:
-        import xarray as xr
-
-        _write(xr.Dataset.from_dataframe(study.table), study.table, nc, csv)
-    if plot is not None:
-        study.plot(plot)
-    return 0
+    return _save(study, nc, csv, plot)
 
 
 def _numbers(text, option):
@@ -220,13 +225,7 @@ def cmd_compare(args, load_scene, parse_overrides, check_writable) -> int:
     if not args.quiet:
         print(shown.to_string(index=False))
         print("Pareto front: " + ", ".join(f"{r.method} {r.setting}={r.value:g}" for r in study.pareto.itertuples()))
-    if nc is not None:
-        import xarray as xr
-
-        _write(xr.Dataset.from_dataframe(study.table), study.table, nc, csv)
-    if plot is not None:
-        study.plot(plot)
-    return 0
+    return _save(study, nc, csv, plot)
 
 
 def cmd_stability(args, load_scene, parse_overrides, check_writable) -> int:
@@ -254,13 +253,7 @@ def cmd_stability(args, load_scene, parse_overrides, check_writable) -> int:
         print(smap.grid().to_string())
         counts = smap.table["class"].value_counts()
         print("cells: " + ", ".join(f"{c} {n}" for c, n in counts.items()))
-    if nc is not None:
-        import xarray as xr
-
-        _write(xr.Dataset.from_dataframe(smap.table), smap.table, nc, csv)
-    if plot is not None:
-        smap.plot(plot)
-    return 0
+    return _save(smap, nc, csv, plot)
 
 
 def commands(load_scene, parse_overrides, check_writable) -> dict:

@@ -6,8 +6,8 @@ rounds, the methods interleaved within each round so that machine load hits
 all of them alike; the first round gives every point a fresh worker process,
 so that its ``peak_rss_mb`` is its own.  Wall time excludes compilation
 (``compile_time`` is reported apart); the table has the minimum and the
-median over the rounds.  The error is that of the last output against the
-reference (an exact solution, a Result, or by default a tight ``cvode`` run
+median over the rounds.  The error is the largest over the outputs (the last
+only against a steady state), against the reference (an exact solution, a Result, or by default a tight ``cvode`` run
 at rtol 1e-11), in the chosen norm over z and s.
 """
 
@@ -123,7 +123,7 @@ def work_precision(scene, methods, *, settings=None, reference=None, repeats=3, 
             "cfl": [v if n == "cfl" else None for _, n, v in plan]}
     rounds = [sweep(scene, vary, zip=True, outputs=["phi", "t"], workers=workers, fresh=(r == 0 and workers > 0),
                     **solve_options) for r in range(repeats)]
-    final = _reference_state(scene, reference, solve_options)
+    reference_at = _reference_state(scene, reference, solve_options)
     rows = []
     for k, (m, name, value) in enumerate(plan):
         first = rounds[0].isel(point=k)
@@ -131,9 +131,11 @@ def work_precision(scene, methods, *, settings=None, reference=None, repeats=3, 
         error = math.nan
         if status == "ok":
             t = first["t"].values[~np.isnan(first["t"].values)]
-            phi = first["phi"].values[t.size - 1][: scene.nz, : scene.n_sizes]
-            e = phi - (final(t[-1]))
-            error = float(field_norms(e, np.asarray(_weights(scene)), 1.0 / scene.nz)[NORMS.index(norm)])
+            phi = first["phi"].values[: t.size, : scene.nz, : scene.n_sizes]
+            if getattr(reference, "steady", False):  # a steady state: the last output only
+                t, phi = t[-1:], phi[-1:]
+            e = phi - np.stack([reference_at(ti) for ti in t])
+            error = float(np.max(field_norms(e, np.asarray(_weights(scene)), 1.0 / scene.nz)[NORMS.index(norm)]))
         walls = np.array([float(r.wall_time.values[k]) for r in rounds])
         rows.append({"method": m, "setting": name, "value": value, "status": status, "error": error,
                      "wall_min": float(np.nanmin(walls)) if np.any(np.isfinite(walls)) else math.nan,
@@ -155,7 +157,7 @@ def _weights(scene):
 
 
 def _reference_state(scene, reference, solve_options):
-    """``t -> phi`` of the reference at the last output."""
+    """``t -> phi`` of the reference at an output time."""
     if reference is not None and hasattr(reference, "cell_averages"):
         return lambda t: reference.cell_averages(scene.nz, t)
     if reference is None:
