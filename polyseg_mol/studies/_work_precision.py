@@ -67,8 +67,9 @@ class WorkPrecision:
         fig = Figure(figsize=(6, 4.5), constrained_layout=True)
         FigureCanvasAgg(fig)
         ax = fig.add_subplot()
-        for method, rows in self.table[self.table["status"] == "ok"].groupby("method", sort=False):
-            ax.loglog(rows["wall_min"], rows["error"], "o-", label=method)
+        groups = self.table[self.table["status"] == "ok"].groupby("method", sort=False)
+        for k, (method, rows) in enumerate(groups):
+            ax.loglog(rows["wall_min"], rows["error"], "-", marker="osd^v<>"[k // 10 % 7], label=method)
         ax.set(xlabel="wall time, minimum over repeats (s, compilation apart)", ylabel=f"error ({self.norm})")
         ax.legend(fontsize=7)
         fig.savefig(path)
