@@ -26,6 +26,9 @@ Two more print the README's reference numbers:
    smallest criterion).
 7. ``fig2-steady``: the paper-fig2 scene's ``sbar`` at t = 25 and at its
    steady state (cvode to criterion 1e-10) against the exact steady state.
+8. ``paper-self``: study 2 for van Albada and upwind as
+   :func:`polyseg_mol.convergence` runs it, against the exact steady state
+   and by self-convergence (Richardson), side by side.
 
     python comparisons/verification.py [--only bimixture,paper,...]
 """
@@ -40,7 +43,7 @@ import numpy as np
 import polyseg_mol as pm
 from polyseg_mol import exact
 
-STUDIES = ("bimixture", "paper", "riemann", "mms-space", "mms-time", "fig4-dt", "fig2-steady")
+STUDIES = ("bimixture", "paper", "riemann", "mms-space", "mms-time", "fig4-dt", "fig2-steady", "paper-self")
 
 
 def table(title, levels, errors, label="nz"):
@@ -156,6 +159,20 @@ def fig2_steady():
           f"max |sbar - exact steady| = {np.max(np.abs(late.sbar[-1] - sbar_exact)):.3e}")
     print(f"   exact steady sbar at the base and surface cells: {sbar_exact[0]:.4f}, {sbar_exact[-1]:.4f}; "
           f"t = 25: {at25.sbar[-1, 0]:.4f}, {at25.sbar[-1, -1]:.4f}")
+
+
+def paper_self():
+    base = pm.Scene.builtin("paper-fig2").replace(t_end=5000.0, outputs=None)
+    options = dict(method="cvode", quantity="sbar", norm="max", rtol=1e-10, atol=1e-12, steady_tol=1e-10,
+                   workers=2)
+    print("\n8. paper-fig2 steady sbar, nz = 20 ... 320: orders against the exact state and by self-convergence")
+    for limiter in ("vanalbada", "upwind"):
+        scene = base.replace(limiter=limiter)
+        levels = {"nz": [20, 40, 80, 160, 320]}
+        against = pm.convergence(scene, levels, reference=exact.steady_state(scene), **options)
+        self_conv = pm.convergence(scene, levels, **options)
+        print(f"   {limiter}: exact {against.table['order'].round(3).tolist()}; "
+              f"self {self_conv.table['order'].round(3).tolist()}")
 
 
 def main(argv=None):
