@@ -16,7 +16,7 @@ REFERENCES = ("none", "steady", "riemann", "manufactured")
 
 
 def add_parsers(sub, common) -> None:
-    """Register ``sweep`` and ``converge`` on the subparsers ``sub``; ``common(parser)`` adds scene options."""
+    """Register the study commands on the subparsers ``sub``; ``common(parser)`` adds scene options."""
     sweep = sub.add_parser("sweep", help="run a scene over swept fields and settings",
                            description="Run a scene over the product (or --zip) of swept values; one point per "
                                        "combination, each point's status, statistics and quantities in one table.")
@@ -54,6 +54,8 @@ def add_parsers(sub, common) -> None:
     compare.add_argument("--rtols", help="comma-separated rtol values of the adaptive methods")
     compare.add_argument("--cfls", help="comma-separated cfl values of the explicit methods")
     compare.add_argument("--repeats", type=int, default=3, help="timing rounds; default 3")
+    compare.add_argument("--workers", type=int, default=1,
+                         help="worker processes per round; default 1, which keeps the timings free of contention")
     compare.add_argument("--norm", default="max", choices=("l1", "l2", "max"))
     compare.add_argument("--reference", default="none", choices=REFERENCES,
                          help="exact reference, or none: cvode at rtol 1e-11")
@@ -185,7 +187,7 @@ def cmd_converge(args, load_scene, parse_overrides, check_writable) -> int:
         options["steady_tol"] = args.steady_tol
     study = convergence(scene, {name.strip(): levels}, method=args.method, quantity=args.quantity,
                         norm=args.norm, reference=reference, workers=args.workers, scheduler=args.scheduler,
-                        **options)
+                        progress=not args.quiet, **options)
     if not args.quiet:
         print(f"{args.quantity}, {args.norm} norm, {study.reference}, method {args.method}")
         print(study.table.to_string(index=False))
@@ -220,7 +222,7 @@ def cmd_compare(args, load_scene, parse_overrides, check_writable) -> int:
     nc, csv = _outputs_of(args, check_writable)
     plot = check_writable(args.plot, "--plot") if args.plot else None
     study = work_precision(scene, methods, settings=settings, reference=_reference(args.reference, scene),
-                           repeats=args.repeats, norm=args.norm)
+                           repeats=args.repeats, norm=args.norm, workers=args.workers, progress=not args.quiet)
     shown = study.table.drop(columns=["message"])
     if not args.quiet:
         print(shown.to_string(index=False))

@@ -19,6 +19,9 @@ mean, whatever the number of sizes.
 
 from __future__ import annotations
 
+import copy
+import functools
+
 import numpy as np
 
 from ._operators import divergence
@@ -26,7 +29,8 @@ from ._terms import TINY_FACE_MASS
 
 
 def dae_form(model) -> DAEForm:
-    """The :class:`DAEForm` of ``model``, built and compiled once per model."""
+    """The :class:`DAEForm` of ``model``, built once per model; its jitted functions are
+    compiled once per skeleton (:attr:`~polyseg_mol._model.Model.shape_programs`)."""
     return model.programs.get("dae", lambda: DAEForm(model))
 
 
@@ -108,26 +112,12 @@ class DAEForm:
 
     # -- compiled pieces -----------------------------------------------------
     def _build_functions(self):
-        jax, jnp = self.jax, self.jnp
-        m, seg = self.model, self.coupling
+        from ._jax import device_parameters
 
-        def separable(y):
-            phi, sigma, tau = self.split(y, jnp)
-            phi_f, _, _ = seg.composition(phi, jnp)
-            return jnp.concatenate([self.tendency(phi, sigma, tau, jnp, phi_f).reshape(-1),
-                                    phi_f.reshape(-1)])
-
-        def batched(y, V):
-            return jax.vmap(lambda v: jax.jvp(separable, (y,), (v,))[1], in_axes=1, out_axes=1)(V)
-
-        def face_data(y):
-            phi, _, _ = self.split(y, jnp)
-            phi_f, _, _ = seg.composition(phi, jnp)
-            return phi_f @ m.sizes.w
-
-        self.residual_jit = jax.jit(lambda y, yp: self.residual(y, yp, jnp))
-        self._batched = jax.jit(batched)
-        self._face_mass = jax.jit(face_data)
+        jnp = self.jnp
+        shared = self.model.shape_programs.get("dae", self._shared_functions)
+        p = device_parameters(self.model)
+        self.residual_jit, self._batched, self._face_mass = (functools.partial(f, p) for f in shared)
         seeds = np.zeros((self.n, self.period + 2 * self.n_means))
         cell = np.repeat(np.arange(self.nz), self.ns)
         seeds[np.arange(self.n_phi), cell % self.period] = 1.0
@@ -135,6 +125,39 @@ class DAEForm:
         for q in range(self.n_means):
             seeds[self.n_phi + q * self.nf + faces, self.period + 2 * q + faces % 2] = 1.0
         self._seeds = jnp.asarray(seeds)
+
+    def _bound(self, p) -> DAEForm:
+        """This form on the model bound to the (traced) parameters ``p``."""
+        view = copy.copy(self)
+        view.model = self.model.bind(p, self.jnp)
+        view.coupling = next(t for t in view.model.terms if t.couples_sizes)
+        view.separable = tuple(t for t in view.model.terms if not t.couples_sizes)
+        return view
+
+    def _shared_functions(self):
+        """Residual, batched JVP of the separable part and face mass, jitted for the model's
+        skeleton with the parameters as first argument."""
+        jax, jnp = self.jax, self.jnp
+
+        def separable(dae, y):
+            phi, sigma, tau = dae.split(y, jnp)
+            phi_f, _, _ = dae.coupling.composition(phi, jnp)
+            return jnp.concatenate([dae.tendency(phi, sigma, tau, jnp, phi_f).reshape(-1),
+                                    phi_f.reshape(-1)])
+
+        def batched(p, y, V):
+            dae = self._bound(p)
+            return jax.vmap(lambda v: jax.jvp(lambda u: separable(dae, u), (y,), (v,))[1],
+                            in_axes=1, out_axes=1)(V)
+
+        def face_mass(p, y):
+            dae = self._bound(p)
+            phi, _, _ = dae.split(y, jnp)
+            phi_f, _, _ = dae.coupling.composition(phi, jnp)
+            return phi_f @ dae.model.sizes.w
+
+        return (jax.jit(lambda p, y, yp: self._bound(p).residual(y, yp, jnp)), jax.jit(batched),
+                jax.jit(face_mass))
 
     # -- sparsity ------------------------------------------------------------
     def _build_pattern(self):

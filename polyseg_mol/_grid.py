@@ -84,3 +84,14 @@ class SizeClasses:
     @property
     def ns(self) -> int:
         return len(self.sizes)
+
+    def bind(self, s, w) -> SizeClasses:
+        """These classes with ``s`` and ``w`` replaced by ``s`` and ``w`` (e.g. traced JAX arrays).
+
+        The copy is for tracing a program whose parameters are arguments
+        (:meth:`polyseg_mol._model.Model.bind`); its ``sizes`` and
+        ``weights`` tuples still hold the values it was made from.
+        """
+        bound = SizeClasses(sizes=self.sizes, weights=self.weights, discrete=self.discrete)
+        bound.__dict__.update(s=s, w=w)  # the cached properties' slots
+        return bound

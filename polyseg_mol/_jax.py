@@ -1,7 +1,10 @@
 """The one right-hand side evaluated with jax.numpy: jitted, float64.
 
-Compiled functions are held by the model's own :class:`~polyseg_mol._model.ProgramCache`,
-so runs and tests on equal models share one compilation.
+The jitted functions take the model's parameters (``C``, ``D``, sizes,
+weights, densities) as arguments and are held by the
+:attr:`~polyseg_mol._model.Model.shape_programs` of its skeleton, so every
+model of one grid and set of terms (a sweep over ``C``, say) shares one
+compilation; each model holds them bound to its own values.
 """
 
 from __future__ import annotations
@@ -54,34 +57,55 @@ def jax_modules():
     return jax, jnp
 
 
+KINDS = ("rhs", "jvp", "jvp_batch", "jvp_batch_decoupled")
+
+
 def _build(model, kind):
+    """The jitted ``kind`` of the model's skeleton: ``fn(parameters, y, ...)``."""
     jax, jnp = jax_modules()
-    f = model.flat_rhs(jnp)
     shape = (model.nz, model.ns)
 
+    def f(p, y):
+        return model.bind(p, jnp).flat_rhs(jnp)(y)
+
     def batched_jvp(fn):
-        return jax.jit(lambda y, V: jax.vmap(lambda v: jax.jvp(lambda u: fn(u, y), (y,), (v,))[1],
-                                             in_axes=1, out_axes=1)(V))
+        return jax.jit(lambda p, y, V: jax.vmap(lambda v: jax.jvp(lambda u: fn(p, u, y), (y,), (v,))[1],
+                                                in_axes=1, out_axes=1)(V))
 
     if kind == "rhs":
         return jax.jit(f)
     if kind == "jvp":
-        return jax.jit(lambda y, v: jax.jvp(f, (y,), (v,))[1])
+        return jax.jit(lambda p, y, v: jax.jvp(lambda u: f(p, u), (y,), (v,))[1])
     if kind == "jvp_batch":
-        return batched_jvp(lambda u, y: f(u))
-    if kind == "jvp_batch_decoupled":
-        return batched_jvp(lambda u, y: model.decoupled_tendency(
-            jnp.reshape(u, shape), jnp.reshape(y, shape), jnp).reshape(-1))
-    raise ValueError(f"kind: unknown compiled function {kind!r}")
+        return batched_jvp(lambda p, u, y: f(p, u))
+    return batched_jvp(lambda p, u, y: model.bind(p, jnp).decoupled_tendency(
+        jnp.reshape(u, shape), jnp.reshape(y, shape), jnp).reshape(-1))
+
+
+def device_parameters(model):
+    """The model's :meth:`~polyseg_mol._model.Model.parameters` as JAX arrays, made once per model."""
+    def build():
+        jax, jnp = jax_modules()
+        return jax.tree.map(jnp.asarray, model.parameters())
+
+    return model.programs.get("jax-parameters", build)
 
 
 def compiled(model, kind: str = "rhs"):
-    """A jitted function of ``model``'s flat RHS, built once per model.
+    """A jitted function of ``model``'s flat RHS, compiled once per skeleton.
 
     ``kind`` is ``"rhs"`` (``f(y)``), ``"jvp"`` (``f'(y) v``),
     ``"jvp_batch"`` (``f'(y) V`` for the columns of ``V``) or
     ``"jvp_batch_decoupled"`` (the same with the coupling between sizes
     frozen: the size-separable part of the Jacobian, see
-    :meth:`~polyseg_mol._terms.Term.decoupled_flux`).
+    :meth:`~polyseg_mol._terms.Term.decoupled_flux`).  The function is
+    bound to the model's parameters.
     """
-    return model.programs.get(("jax", kind), lambda: _build(model, kind))
+    if kind not in KINDS:
+        raise ValueError(f"kind: unknown compiled function {kind!r}; one of {', '.join(KINDS)}")
+
+    def bound():
+        fn = model.shape_programs.get(("jax", kind), lambda: _build(model, kind))
+        return functools.partial(fn, device_parameters(model))
+
+    return model.programs.get(("jax", kind), bound)

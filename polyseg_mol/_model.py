@@ -84,7 +84,10 @@ class Model:
         (:mod:`polyseg_mol.exact._manufactured`), the only time-dependent
         part of a tendency; None for every other scene.
     programs : ProgramCache
-        Compiled programs of this model (not part of its value).
+        Compiled programs and tables of this model (not part of its value).
+        Programs that take the model's :meth:`parameters` as arguments live
+        in :attr:`shape_programs`, shared by every model of one
+        :attr:`skeleton`.
     """
 
     grid: Grid
@@ -165,6 +168,40 @@ class Model:
     def couples_sizes(self) -> bool:
         return any(t.couples_sizes for t in self.terms)
 
+    # -- programs with the parameters as arguments -------------------------------
+    @functools.cached_property
+    def skeleton(self) -> tuple:
+        """What a compiled program of the model depends on besides its :meth:`parameters`.
+
+        Models that differ only in ``C``, ``D``, the sizes, the weights or the
+        densities (in the same order of ``s / rho``) have equal skeletons.  A
+        manufactured scene's forcing is not a parameter: such a model is its
+        own skeleton.
+        """
+        if self.forcing is not None:
+            return ("model", self)
+        return (self.nz, self.ns, self.shear, tuple(t.structure() for t in self.terms))
+
+    def parameters(self) -> dict:
+        """The numbers compiled programs take as arguments: ``s``, ``w`` and each term's."""
+        return {"s": self.sizes.s, "w": self.sizes.w, "terms": tuple(t.parameters() for t in self.terms)}
+
+    def bind(self, values: dict, xp) -> Model:
+        """This model with its :meth:`parameters` replaced by ``values`` (traced JAX arrays).
+
+        The program a :attr:`shape_programs` entry compiles traces the bound
+        model, so it runs every model of the skeleton on their own values.
+        """
+        sizes = self.sizes.bind(values["s"], values["w"])
+        terms = tuple(t.bind(v, sizes, xp) for t, v in zip(self.terms, values["terms"], strict=True))
+        return Model(grid=self.grid, sizes=sizes, terms=terms, shear_prefactor=self.shear_prefactor,
+                     shear=self.shear)
+
+    @property
+    def shape_programs(self) -> ProgramCache:
+        """Compiled programs of every model with this :attr:`skeleton`, parameters as arguments."""
+        return _shape_programs(self.skeleton)
+
     # -- the right-hand side -----------------------------------------------------
     def tendency_and_rate(self, phi, xp, terms=None, t=None):
         """``dphi/dt`` (nz, ns) of ``terms`` (default all) at time ``t`` and the explicit step rate.
@@ -240,6 +277,11 @@ class Model:
 def _shared(model: Model) -> Model:
     """The first-built instance equal to ``model``, so equal scenes share compiled programs."""
     return model
+
+
+@functools.lru_cache(maxsize=32)
+def _shape_programs(skeleton) -> ProgramCache:
+    return ProgramCache()
 
 
 def model_and_initial_state(scene):

@@ -1,9 +1,10 @@
-"""A small progress bar for the command line, drawn on a terminal only.
+"""Progress bars, drawn on a terminal only.
 
-It is handed to :func:`polyseg_mol.solve` as ``progress=``; the integrators
-call it with the current time ``t``.  Nothing is written unless the stream is
-a TTY, and only once the run has taken longer than ``delay`` seconds, so short
-runs, pipes, log files and tests see no output at all.
+:class:`ProgressBar` is handed to :func:`polyseg_mol.solve` as
+``progress=``; the integrators call it with the current time ``t``.  Nothing
+is written unless the stream is a TTY, and only once the run has taken longer
+than ``delay`` seconds, so short runs, pipes, log files and tests see no
+output at all.  :func:`point_counter` is the studies' bar over points (tqdm).
 """
 
 from __future__ import annotations
@@ -97,3 +98,17 @@ class ProgressBar:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def point_counter(total: int, progress=True, initial: int = 0):
+    """A tqdm bar over the ``total`` points of a study, on stderr, drawn on a terminal only.
+
+    ``progress`` is False (no bar), True, or a label shown before the bar;
+    ``initial`` points are already done (loaded from a store).  Call
+    ``update(1)`` per finished point and ``close()`` at the end.
+    """
+    from tqdm import tqdm
+
+    label = progress if isinstance(progress, str) else None
+    return tqdm(total=total, initial=initial, desc=label, unit="point", file=sys.stderr, leave=False,
+                dynamic_ncols=True, disable=None if progress else True)

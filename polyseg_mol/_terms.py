@@ -27,6 +27,7 @@ recomputes ``sbar`` and ``rhobar`` from the upwinded face composition itself,
 from __future__ import annotations
 
 import abc
+import dataclasses
 import functools
 from dataclasses import dataclass
 
@@ -76,6 +77,24 @@ class Term(abc.ABC):
         """
         return self.flux(phi, xp)
 
+    # -- programs with the parameters as arguments -----------------------------
+    def structure(self) -> tuple:
+        """What a compiled program of this term depends on besides :meth:`parameters`."""
+        return (type(self).__name__,)
+
+    def parameters(self) -> dict:
+        """The term's numbers that compiled programs take as arguments (float64 arrays)."""
+        return {}
+
+    def bind(self, values: dict, sizes, xp) -> Term:
+        """This term with :meth:`parameters` replaced by ``values`` and its classes by ``sizes``.
+
+        ``values`` may be traced JAX arrays (``xp`` is then jax.numpy): the
+        bound term is what a program shared by every model of one
+        :meth:`structure` traces.
+        """
+        return self
+
 
 @dataclass(frozen=True)
 class Diffusion(Term):
@@ -95,6 +114,12 @@ class Diffusion(Term):
     def flux_and_rate(self, phi, xp):
         dz = self.grid.dz
         return -self.D / dz * (phi[1:] - phi[:-1]), 2.0 * self.D / dz**2
+
+    def parameters(self) -> dict:
+        return {"D": np.float64(self.D)}
+
+    def bind(self, values, sizes, xp) -> Diffusion:
+        return dataclasses.replace(self, D=values["D"])
 
 
 @dataclass(frozen=True)
@@ -153,13 +178,32 @@ class Segregation(Term):
     @functools.cached_property
     def _kappa_tables(self):
         """Order, values, inverse order, sortedness and weights of ``kappa = s / rho*``."""
-        s, w = self.sizes.s, self.sizes.w
-        key = s if self.rho is None else s / self.rho
-        order = np.argsort(key, kind="stable")
-        den = w * self.rho if self.rho is not None else w
-        weights = np.ascontiguousarray(np.stack([w * s, den])[:, order])  # C order: 7x faster broadcasts
+        s = self.sizes.s
+        return self._kappa_values(np.argsort(s if self.rho is None else s / self.rho, kind="stable"), np)
+
+    def _kappa_values(self, order, xp):
+        """:attr:`_kappa_tables` for the given order of the classes by ``kappa``."""
+        s, w, rho = self.sizes.s, self.sizes.w, self.rho
+        key = s if rho is None else s / rho
+        weights = xp.stack([w * s, w if rho is None else w * rho])[:, order]
+        if xp is np:
+            weights = np.ascontiguousarray(weights)  # C order: 7x faster broadcasts
         return (order, key[order], np.argsort(order, kind="stable"),
                 bool(np.all(order == np.arange(self.sizes.ns))), weights)
+
+    # -- programs with the parameters as arguments -----------------------------
+    def structure(self) -> tuple:
+        return ("Segregation", self.limiter, self.flux_kind, self.shear, self.density is None,
+                tuple(self._kappa_tables[0].tolist()))
+
+    def parameters(self) -> dict:
+        return {"C": np.float64(self.C)} | ({} if self.rho is None else {"rho": self.rho})
+
+    def bind(self, values, sizes, xp) -> Segregation:
+        bound = dataclasses.replace(self, sizes=sizes, C=values["C"])
+        bound.__dict__["rho"] = values.get("rho")  # the cached properties' slots
+        bound.__dict__["_kappa_tables"] = bound._kappa_values(self._kappa_tables[0], xp)
+        return bound
 
     # -- the flux --------------------------------------------------------------
     def moments(self, phi, xp):

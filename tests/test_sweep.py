@@ -84,6 +84,17 @@ def test_worker_processes_agree_contain_a_crash_and_time_out(in_process):
     assert mixed.t_final.values[0] == 40.0 and np.isnan(mixed.t_final.values[1])
 
 
+def test_points_of_one_shape_share_the_compiled_program_in_a_worker():
+    """C and D are arguments of the compiled program: only the first point of a worker compiles."""
+    vary = {"physics.C": [0.5, 1.0, 2.0], "physics.D": [0.01, 0.02, 0.005]}
+    ds = pm.sweep(BI, vary, zip=True, method="tvd-jax", outputs=["sbar"], workers=1)
+    assert (ds.status == "ok").all()
+    assert ds.compile_time.values[0] > 0 and (ds.compile_time.values[1:] == 0).all()
+    numpy = pm.sweep(BI, vary, zip=True, method="tvd", outputs=["sbar"], workers=0)
+    np.testing.assert_allclose(ds.sbar.values, numpy.sbar.values, rtol=1e-12)
+    assert np.ptp(ds.sbar.values[:, 0]) > 1e-3  # the points differ
+
+
 def test_resume_recomputes_only_missing_points(in_process, tmp_path):
     store = tmp_path / "points"
     first = pm.sweep(BI, VARY, outputs=["segregation_time", "sbar", "mass_error"], workers=0, store=store)

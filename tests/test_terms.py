@@ -92,4 +92,29 @@ def test_compiled_functions_belong_to_the_model():
     model = Model.from_scene(pm.Scene(sizes=[0.5, 1.0], nz=9))
     builds = model.programs.builds
     f = compiled(model, "rhs")
-    assert compiled(model, "rhs") is f and model.programs.builds == builds + 1
+    assert compiled(model, "rhs") is f and model.programs.builds > builds
+    assert model.programs.builds == builds + 2  # the bound function and the model's parameters on JAX
+
+
+def test_models_of_one_skeleton_share_one_compiled_function_on_their_own_values(random_state):
+    """C, D, sizes and densities are arguments of the compiled RHS: one trace serves all such models."""
+    density = lambda rho: pm.Scene(s_min=0.5, s_max=1.0, ns=3, density=rho, nz=9)  # noqa: E731
+    pairs = [(pm.Scene(sizes=[0.5, 1.0], nz=9), pm.Scene(sizes=[0.3, 0.8], nz=9, C=2.5, D=0.03)),
+             (density([1.0, 2.0, 3.0]), density([1.5, 2.0, 4.0]).replace(C=0.4))]
+    for a_scene, b_scene in pairs:
+        a, b = Model.from_scene(a_scene), Model.from_scene(b_scene)
+        assert a != b and a.skeleton == b.skeleton and a.shape_programs is b.shape_programs
+        fa = compiled(a, "rhs")
+        builds = a.shape_programs.builds
+        fb = compiled(b, "rhs")
+        assert fb.func is fa.func and a.shape_programs.builds == builds  # nothing traced for b
+        for model, f in ((a, fa), (b, fb)):
+            y = random_state(model, np.random.default_rng(4)).reshape(-1)
+            np.testing.assert_allclose(np.asarray(f(y)), model.flat_tendency(y), rtol=1e-12, atol=1e-13)
+    base = Model.from_scene(pm.Scene(sizes=[0.5, 1.0], nz=9))
+    others = [pm.Scene(sizes=[0.5, 1.0], nz=10), pm.Scene(sizes=[0.5, 1.0], nz=9, limiter="minmod"),
+              pm.Scene(sizes=[0.5, 1.0], nz=9, D=0.0), pm.Scene(sizes=[0.5, 0.7, 1.0], nz=9)]
+    assert all(Model.from_scene(s).skeleton != base.skeleton for s in others)
+    # the densities reorder s / rho: another branch structure, another skeleton
+    rising, falling = (Model.from_scene(density(rho)) for rho in ([1.0, 2.0, 3.0], [3.0, 2.0, 1.0]))
+    assert rising.skeleton != falling.skeleton

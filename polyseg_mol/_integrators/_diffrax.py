@@ -26,7 +26,7 @@ from typing import ClassVar
 import numpy as np
 
 from .. import _host
-from .._jax import jax_modules
+from .._jax import device_parameters, jax_modules
 from ._base import Integrator, define
 from ._loop import StepFailure
 from ._options import Choice, Flag, max_steps, tolerances
@@ -107,8 +107,9 @@ class DiffraxIntegrator(Integrator):
         self.counts = {}
         with _host.registered(SimpleNamespace(progress=self.run.progress, counts=self.counts)) as token:
             ts, ys, result, st = self._program(
-                jnp.asarray(self.y), jnp.asarray(self.t_eval), jnp.float64(self.t_end), jnp.float64(s["rtol"]),
-                jnp.float64(s["atol"]), jnp.float64(self.steady_tol or 0.0), jnp.int64(token))
+                device_parameters(self.model), jnp.asarray(self.y), jnp.asarray(self.t_eval),
+                jnp.float64(self.t_end), jnp.float64(s["rtol"]), jnp.float64(s["atol"]),
+                jnp.float64(self.steady_tol or 0.0), jnp.int64(token))
             ts, ys = np.asarray(ts), np.asarray(ys)
             jax.effects_barrier()  # every host callback has run
         accepted = int(st["num_accepted_steps"])

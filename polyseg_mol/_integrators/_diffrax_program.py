@@ -17,6 +17,7 @@ import contextlib
 import diffrax
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optimistix as optx
 
 from .. import _host
@@ -69,8 +70,11 @@ def implicit_terms(model, scheme):
 def build(model, scheme, n_eval, has_event, has_progress, max_steps, linear_solver, count):
     """The AOT-compiled solve; ``scheme`` is ``"implicit"``, ``"imex"`` or ``"explicit"``.
 
-    Arguments of the program: ``(y0, ts, t_end, rtol, atol, steady_tol, token)``;
-    it returns ``(ts, ys, result, stats)`` of :func:`diffrax.diffeqsolve`.
+    Arguments of the program: ``(parameters, y0, ts, t_end, rtol, atol, steady_tol,
+    token)``, where ``parameters`` are the model's
+    (:meth:`~polyseg_mol._model.Model.parameters`), so the program serves every
+    model of its skeleton; it returns ``(ts, ys, result, stats)`` of
+    :func:`diffrax.diffeqsolve`.
     """
     return lowered(model, scheme, n_eval, has_event, has_progress, max_steps, linear_solver, count).compile()
 
@@ -78,27 +82,27 @@ def build(model, scheme, n_eval, has_event, has_progress, max_steps, linear_solv
 def lowered(model, scheme, n_eval, has_event, has_progress, max_steps, linear_solver, count):
     """The solve of :func:`build`, traced and lowered but not compiled."""
     shape = (model.nz, model.ns)
-    newton_terms = implicit_terms(model, scheme)
 
-    def field(terms, token):
+    def field(m, terms, token):
         def f(t, y, args):
-            out = model.tendency(y.reshape(shape), jnp, terms).reshape(-1)
+            out = m.tendency(y.reshape(shape), jnp, terms).reshape(-1)
             if count:
                 jax.debug.callback(_count_rhs, token)
             return out
         return f
 
-    def solver_and_terms(token):
+    def solver_and_terms(m, token):
         if scheme == "explicit":
-            return diffrax.Tsit5(), diffrax.ODETerm(field(None, token))
-        lin, _ = newton_solver(model, newton_terms, linear_solver, token if count else None)
+            return diffrax.Tsit5(), diffrax.ODETerm(field(m, None, token))
+        newton_terms = implicit_terms(m, scheme)
+        lin, _ = newton_solver(m, newton_terms, linear_solver, token if count else None)
         if scheme == "imex":
-            explicit_terms = tuple(t for t in model.terms if not t.linear)
+            explicit_terms = tuple(t for t in m.terms if not t.linear)
             root = diffrax.with_stepsize_controller_tols(LinearChord)(linear_solver=lin)
             return diffrax.KenCarp4(root_finder=root), diffrax.MultiTerm(
-                diffrax.ODETerm(field(explicit_terms, token)), diffrax.ODETerm(field(newton_terms, token)))
+                diffrax.ODETerm(field(m, explicit_terms, token)), diffrax.ODETerm(field(m, newton_terms, token)))
         root = diffrax.with_stepsize_controller_tols(RobustChord)(linear_solver=lin)
-        return diffrax.Kvaerno5(root_finder=root), diffrax.ODETerm(field(None, token))
+        return diffrax.Kvaerno5(root_finder=root), diffrax.ODETerm(field(m, None, token))
 
     def initial_step(f, y0, t_end, rtol, atol):
         """First step: ``0.01 |y0| / |f(y0)|`` in the tolerance-scaled max norm.
@@ -117,14 +121,15 @@ def lowered(model, scheme, n_eval, has_event, has_progress, max_steps, linear_so
         h0 = jnp.where(jnp.isfinite(h0) & (h0 > 0), h0, 1e-6 * t_end)
         return jnp.minimum(h0, t_end)
 
-    def run(y0, ts, t_end, rtol, atol, steady_tol, token):
-        solver, terms = solver_and_terms(token)
-        full = field(None, token)
+    def run(parameters, y0, ts, t_end, rtol, atol, steady_tol, token):
+        m = model.bind(parameters, jnp)
+        solver, terms = solver_and_terms(m, token)
+        full = field(m, None, token)
         controller = diffrax.PIDController(rtol=rtol, atol=atol, dtmin=DT_MIN_REL * t_end, force_dtmin=False)
         event = None
         if has_event:
             def distance(t, y, args, **kw):
-                return steady_criterion(model, full(t, y, args).reshape(shape), jnp) - steady_tol
+                return steady_criterion(m, full(t, y, args).reshape(shape), jnp) - steady_tol
 
             event = diffrax.Event(distance, direction=False, root_finder=optx.Bisection(
                 rtol=EVENT_RTOL, atol=EVENT_RTOL * steady_tol, flip=True))
@@ -138,7 +143,8 @@ def lowered(model, scheme, n_eval, has_event, has_progress, max_steps, linear_so
         return sol.ts, sol.ys, sol.result, stats
 
     scalar = jax.ShapeDtypeStruct((), jnp.float64)
-    args = (jax.ShapeDtypeStruct((model.n_unknowns,), jnp.float64),
+    args = (jax.tree.map(lambda a: jax.ShapeDtypeStruct(np.shape(a), jnp.float64), model.parameters()),
+            jax.ShapeDtypeStruct((model.n_unknowns,), jnp.float64),
             jax.ShapeDtypeStruct((n_eval,), jnp.float64), scalar, scalar, scalar, scalar,
             jax.ShapeDtypeStruct((), jnp.int64))
     with _checks_without_callbacks():

@@ -114,17 +114,17 @@ class Run:
             return fn()
 
     def program(self, key, build, label=None):
-        """The model's cached program ``key`` (a tuple); its build on first use counts as
-        ``compile_time``, under ``label`` (default ``key[0]``)."""
-        cache = self._stepper.model.programs
+        """The cached program ``key`` (a tuple) of the model's skeleton; its build on first use
+        counts as ``compile_time``, under ``label`` (default ``key[0]``)."""
+        cache = self._stepper.model.shape_programs
         if key in cache:
             return cache.get(key, build)
         with self.compiling(label or key[0]):
             return cache.get(key, build)
 
     def warm(self, key, fn, *args):
-        """Call the jitted ``fn`` once to compile it, the first time the model uses ``key``."""
-        if self._stepper.model.programs.first_use(key):
+        """Call the jitted ``fn`` once to compile it, the first time the model's skeleton uses ``key``."""
+        if self._stepper.model.shape_programs.first_use(key):
             jax, _ = self.jax()
             with self.compiling(key):
                 jax.block_until_ready(fn(*args))

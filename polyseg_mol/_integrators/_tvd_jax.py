@@ -9,20 +9,22 @@ step.  The integration loop of :mod:`._loop` calls that program once per
 output interval, and at most every ``PROGRESS_EVERY`` steps when progress is
 reported.
 
-One program per model, scheme and steady stop on/off, compiled ahead of
-time and held by the model; the state, times, ``cfl``, the budget and
-``steady_tol`` are traced arguments, so changing them does not recompile.
+One program per model skeleton, scheme and steady stop on/off, compiled
+ahead of time and shared by the models of the skeleton; the model's
+parameters, the state, times, ``cfl``, the budget and ``steady_tol`` are
+traced arguments, so changing them does not recompile.
 ``rhs_evals`` is ``stages * steps + 1``, as in the numpy loop.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 
 from .._diagnostics import steady_criterion
-from .._jax import jax_modules
+from .._jax import device_parameters, jax_modules
 from ._base import define
 from ._tvd import SCHEMES, ExplicitTVD
 
@@ -30,22 +32,24 @@ PROGRESS_EVERY = 200  # steps between progress reports
 
 
 def _build(model, stages, has_steady):
-    """The AOT-compiled advance of ``stages`` for ``model``."""
+    """The AOT-compiled evaluation and advance of ``stages`` for ``model``'s skeleton;
+    both take the model's parameters as first argument."""
     jax, jnp = jax_modules()
 
-    def L(u):
-        dphi, rate = model.tendency_and_rate(u, jnp)
-        crit = steady_criterion(model, dphi, jnp) if has_steady else jnp.float64(jnp.nan)
+    def L(p, u):
+        m = model.bind(p, jnp)
+        dphi, rate = m.tendency_and_rate(u, jnp)
+        crit = steady_criterion(m, dphi, jnp) if has_steady else jnp.float64(jnp.nan)
         return dphi, jnp.asarray(rate, dtype=jnp.float64), crit
 
-    def step(phi, dphi, dt):
+    def step(p, phi, dphi, dt):
         u = phi + dt * dphi
         for a, b, _ in stages[1:]:
-            du, _, _ = L(u)
+            du, _, _ = L(p, u)
             u = a * phi + b * (u + dt * du)
         return u
 
-    def advance(phi, dphi, rate, crit, t, t_stop, cfl, budget, tol):
+    def advance(p, phi, dphi, rate, crit, t, t_stop, cfl, budget, tol):
         """Step from ``phi`` (its tendency, rate and criterion known) until ``t_stop``, the
         budget, the steady state or a non-finite state."""
         def going(c):
@@ -57,8 +61,8 @@ def _build(model, stages, has_steady):
             land = (c["t"] + dt >= t_stop) | ~jnp.isfinite(dt)
             dt = jnp.where(land, t_stop - c["t"], dt)
             t_new = jnp.where(land, t_stop, c["t"] + dt)
-            phi = step(c["phi"], c["dphi"], dt)
-            dphi, rate, crit = L(phi)
+            phi = step(p, c["phi"], c["dphi"], dt)
+            dphi, rate, crit = L(p, phi)
             return dict(t=t_new, phi=phi, dphi=dphi, rate=rate, crit=crit, prev_t=c["t"],
                         prev_crit=c["crit"], prev_phi=c["phi"], steps=c["steps"] + 1,
                         bad=~jnp.all(jnp.isfinite(phi)))
@@ -69,8 +73,9 @@ def _build(model, stages, has_steady):
 
     f64 = jax.ShapeDtypeStruct((), jnp.float64)
     state = jax.ShapeDtypeStruct((model.nz, model.ns), jnp.float64)
-    return (jax.jit(L).lower(state).compile(),
-            jax.jit(advance).lower(state, state, f64, f64, f64, f64, f64,
+    params = jax.tree.map(lambda a: jax.ShapeDtypeStruct(np.shape(a), jnp.float64), model.parameters())
+    return (jax.jit(L).lower(params, state).compile(),
+            jax.jit(advance).lower(params, state, state, f64, f64, f64, f64, f64,
                                    jax.ShapeDtypeStruct((), jnp.int64), f64).compile())
 
 
@@ -88,7 +93,9 @@ class CompiledTVD(ExplicitTVD):
         self.steady = steady_tol is not None
         self.tol = -math.inf if steady_tol is None else float(steady_tol)
         key = ("tvd-jax", self.stages, self.steady)
-        self._evaluate, self._advance = run.program(key, lambda: _build(self.model, self.stages, self.steady))
+        evaluate, advance = run.program(key, lambda: _build(self.model, self.stages, self.steady))
+        p = device_parameters(self.model)
+        self._evaluate, self._advance = functools.partial(evaluate, p), functools.partial(advance, p)
         self.phi = self.prev_phi = y0.reshape(self.shape).copy()
         self.y = self.phi.reshape(-1)
         dphi, rate, crit = self._evaluate(jnp.asarray(self.phi))

@@ -82,7 +82,7 @@ def _values(scene, ds, key, levels, quantity, times):
 
 
 def convergence(scene, refine, *, method="tvd", quantity="phi", norm="l1", reference=None, times=None,
-                workers=0, scheduler=None, **solve_options) -> Convergence:
+                workers=0, scheduler=None, progress=False, **solve_options) -> Convergence:
     """Errors and observed orders of ``quantity`` as ``refine`` refines.
 
     Parameters
@@ -101,8 +101,8 @@ def convergence(scene, refine, *, method="tvd", quantity="phi", norm="l1", refer
     times : sequence of float, optional
         Output times compared (default each level's last output: its steady
         state when ``steady_tol`` is given).
-    workers, scheduler
-        As for :func:`~polyseg_mol.sweep` (default in this process).
+    workers, scheduler, progress
+        As for :func:`~polyseg_mol.sweep` (default in this process, no bar).
     **solve_options
         Passed to every solve.
     """
@@ -124,7 +124,7 @@ def convergence(scene, refine, *, method="tvd", quantity="phi", norm="l1", refer
         vary = {REFINE[key]: levels}
     outputs = {"phi": "phi", "t": "t"} if quantity in FIELDS else {"q": quantity}
     ds = sweep(scene, vary, method=method, outputs=outputs, zip=True, workers=workers, scheduler=scheduler,
-               **solve_options)
+               progress=progress, **solve_options)
     bad = [str(m) for m, s in zip(ds.message.values, ds.status.values, strict=True) if s != "ok"]
     if bad:
         raise RuntimeError(f"convergence: a level failed: {bad[0]}")

@@ -126,7 +126,7 @@ def stability(methods=DEFAULT_METHODS, scenes=None, *, timeout=60.0, workers=Non
     import pandas as pd
 
     from .._integrators import get_integrator
-    from .._progress import ProgressBar
+    from .._progress import point_counter
 
     scenes = extreme_scenes() if scenes is None else dict(scenes)
     methods = list(methods)
@@ -138,11 +138,11 @@ def stability(methods=DEFAULT_METHODS, scenes=None, *, timeout=60.0, workers=Non
     points = [Point(index=(k,), values=cell, scene_toml=scenes[cell[0]].to_toml(), method=cell[1], solve=())
               for k, cell in enumerate(cells)]
     records = [None] * len(points)
-    bar = ProgressBar(len(points), enabled=progress)
+    bar = point_counter(len(points), progress)
 
     def done(k, record):
         records[k] = record
-        bar(sum(r is not None for r in records))
+        bar.update(1)
 
     try:
         make_executor(workers, scheduler, timeout).run(points, quantities, done)

@@ -52,8 +52,9 @@ def sweep(scene, vary, *, method="tvd", outputs=None, zip=False, workers=None, s
         Directory where each finished point is written at once.
     resume : bool
         Load the points already in ``store`` instead of recomputing them.
-    progress : bool
-        A progress bar over points on stderr (drawn on a terminal only).
+    progress : bool or str
+        A progress bar over points on stderr (tqdm; drawn on a terminal
+        only); a string labels it.
     fresh : bool
         A new worker process for every point (local processes only), so that
         ``peak_rss_mb`` is that point's peak (imports included).
@@ -85,18 +86,16 @@ def sweep(scene, vary, *, method="tvd", outputs=None, zip=False, workers=None, s
     loaded = sum(r is not None for r in records)
     todo = [k for k, r in enumerate(records) if r is None]
 
-    from .._progress import ProgressBar
+    from .._progress import point_counter
 
-    bar = ProgressBar(len(points), enabled=progress)
-    count = [loaded]
+    bar = point_counter(len(points), progress, initial=loaded)
 
     def done(j, record):
         k = todo[j]
         records[k] = record
         if saved is not None:
             saved.save(k, points[k].key, record)
-        count[0] += 1
-        bar(count[0])
+        bar.update(1)
 
     try:
         if todo:

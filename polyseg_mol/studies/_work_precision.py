@@ -90,7 +90,7 @@ def _settings(methods, settings):
 
 
 def work_precision(scene, methods, *, settings=None, reference=None, repeats=3, norm="max", atol_ratio=1e-3,
-                   workers=1, **solve_options) -> WorkPrecision:
+                   workers=1, progress=False, **solve_options) -> WorkPrecision:
     """Error against wall time of ``methods`` over their accuracy settings on ``scene``.
 
     Parameters
@@ -108,6 +108,8 @@ def work_precision(scene, methods, *, settings=None, reference=None, repeats=3, 
         ``atol = atol_ratio * rtol`` for adaptive methods.
     workers : int
         Worker processes per round (1 keeps the timings free of contention).
+    progress : bool
+        A progress bar per round on stderr (drawn on a terminal only).
     """
     import pandas as pd
 
@@ -123,7 +125,7 @@ def work_precision(scene, methods, *, settings=None, reference=None, repeats=3, 
             "atol": [v * atol_ratio if n == "rtol" else None for _, n, v in plan],
             "cfl": [v if n == "cfl" else None for _, n, v in plan]}
     rounds = [sweep(scene, vary, zip=True, outputs=["phi", "t"], workers=workers, fresh=(r == 0 and workers > 0),
-                    **solve_options) for r in range(repeats)]
+                    progress=progress and f"round {r + 1}/{repeats}", **solve_options) for r in range(repeats)]
     reference_at = _reference_state(scene, reference, solve_options)
     rows = []
     for k, (m, name, value) in enumerate(plan):
