@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import polyseg_mol as pm
+from polyseg_mol.studies._worker import peak_rss_mb
 
 SCENE = pm.Scene.builtin("paper-fig2").replace(nz=10, ns=4, t_end=1.0, outputs=[0.0, 1.0], limiter="vanalbada")
 
@@ -44,10 +45,12 @@ def test_exact_reference_and_fresh_worker_memory(tmp_path):
     scene = pm.Scene(sizes=(0.5, 1.0), mixture="fractions", fractions=(0.4, 0.6), C=1.0, D=0.05,
                      shear="uniform", nz=10, t_end=30.0, outputs=[0.0, 30.0], limiter="vanalbada")
     steady = pm.exact.steady_state(scene)
+    ballast = np.ones(600 * 2**17)  # 600 MB in this process, which the worker is forked from
     wp = pm.work_precision(scene, ["tvd"], settings={"tvd": [0.4]}, reference=steady, repeats=1, workers=1)
     row = wp.table.iloc[0]
     assert row["status"] == "ok" and 1e-4 < row["error"] < 1e-1  # nz = 10 discretisation error
-    assert row["peak_rss_mb"] > 50  # a worker process with numpy and the package imported
+    # the worker's own memory: numpy and the package imported, none of the parent's 600 MB
+    assert 20 < row["peak_rss_mb"] < 300 < peak_rss_mb() and ballast.sum() > 0
     assert wp.plot(tmp_path / "wp.png").stat().st_size > 0
 
 

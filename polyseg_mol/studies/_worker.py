@@ -57,14 +57,26 @@ def check_quantities(outputs) -> dict:
 
 
 def peak_rss_mb() -> float:
-    """The process's peak resident memory so far in MB (NaN where the OS does not say)."""
+    """The process's peak resident memory so far in MB (NaN where the OS does not say).
+
+    On Linux this is ``VmHWM`` of ``/proc/self/status``, which starts afresh
+    with the process image; ``ru_maxrss`` is kept across ``exec`` and would
+    give a spawned worker the size of the parent it was forked from.
+    """
+    import sys
+
+    try:
+        with open("/proc/self/status", encoding="ascii") as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 2**10
+    except (OSError, ValueError):
+        pass
     try:
         import resource
     except ImportError:  # not on Windows
         return math.nan
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    import sys
-
     return peak / 2**20 if sys.platform == "darwin" else peak / 2**10
 
 
