@@ -28,9 +28,10 @@ RHS below 100 000 unknowns for cvode, cvode-gmres and scipy-*).
 
 Run from the repository root::
 
-    python comparisons/bench_integrators.py            # everything (about 30 min on 2 cores)
+    python comparisons/bench_integrators.py            # everything (about 32 min on 2 cores)
     python comparisons/bench_integrators.py --main --repeats 1
-    python comparisons/bench_integrators.py --quick    # smoke run on a small grid, about 1 min
+    python comparisons/bench_integrators.py --quick    # smoke run on small grids, about 3.5 min
+    python comparisons/bench_integrators.py --summary  # the --main summary again, from figures/bench_main.csv
 """
 
 from __future__ import annotations
@@ -74,16 +75,49 @@ def cheapest_within(table, target):
 
 
 def cost_at(wp, method, target):
-    """``(wall s, extrapolated?)`` of ``method`` at error ``target``: interpolated in log-log between
-    its points, else extrapolated along the line through its two most accurate points (NaN with fewer)."""
+    """``(wall s, how)`` of ``method`` at error ``target``.
+
+    ``how`` is ``"interpolated"`` (log-log between the method's points that
+    bracket it), ``"at most"`` (every point is more accurate: the cheapest
+    point's wall time bounds it) or ``"extrapolated"`` (no point reached it:
+    along the line through its two most accurate points); NaN when neither applies.
+    """
+    rows = wp.table[(wp.table["method"] == method) & (wp.table["status"] == "ok")].sort_values("error")
     at = wp.cost_at(target).get(method, math.nan)
     if math.isfinite(at):
-        return at, False
-    rows = wp.table[(wp.table["method"] == method) & (wp.table["status"] == "ok")].sort_values("error")
+        return at, "interpolated"
+    if len(rows) and (rows["error"] <= target).all():
+        return float(rows["wall_min"].min()), "at most"
     if len(rows) < 2:
-        return math.nan, False
+        return math.nan, ""
     (e0, w0), (e1, w1) = np.log(rows[["error", "wall_min"]].to_numpy()[:2])
-    return float(np.exp(w0 + (w1 - w0) / (e1 - e0) * (math.log(target) - e0))), True
+    return float(np.exp(w0 + (w1 - w0) / (e1 - e0) * (math.log(target) - e0))), "extrapolated"
+
+
+def summarise(wp, methods, target):
+    """The Pareto front, each method's cheapest setting within ``target`` and its cost at ``target``."""
+    print("Pareto front: " + ", ".join(f"{r.method} {r.setting}={r.value:g}" for r in wp.pareto.itertuples()))
+    best = cheapest_within(wp.table, target)
+    print(f"\ncheapest measured setting with max|phi - ref| <= {target:g}; wall time at {target:g}:")
+    print("| method | setting | error | wall s | steps | wall s at target |\n|---|---|---|---|---|---|")
+    for m in methods:
+        at, how = cost_at(wp, m, target)
+        row = best[best["method"] == m]
+        if row.empty:
+            print(f"| {m} | none reached it | | | | {at:.3g} ({how}) |")
+        else:
+            r = row.iloc[0]
+            print(f"| {m} | {r.setting} {r.value:g} | {r.error:.2g} | {r.wall_min:.3g} | {r.steps:.0f} | "
+                  f"{at:.3g} ({how}) |")
+    if best.empty:
+        return
+    fastest = best.iloc[0].method
+    base, base_how = cost_at(wp, fastest, target)
+    for other in ("scipy-bdf", "tvd-ssprk3-jax", "tvd-jax"):
+        at, how = cost_at(wp, other, target) if other in methods and other != fastest else (math.nan, "")
+        if math.isfinite(at):
+            print(f"{fastest} ({base:.3g} s, {base_how}) is {at / base:.1f}x faster than {other} "
+                  f"({at:.3g} s, {how}) at {target:g}")
 
 
 def study_main(args):
@@ -96,32 +130,8 @@ def study_main(args):
     wp = pm.work_precision(scene, methods, settings=settings, reference=ref, repeats=args.repeats,
                            atol_ratio=ATOL_RATIO, progress=True)
     print(f"work_precision: {len(wp.table)} points x {args.repeats} rounds in {time.perf_counter() - start:.0f} s")
-    shown = wp.table.drop(columns=["message"])
-    print(shown.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
-    print("Pareto front: " + ", ".join(f"{r.method} {r.setting}={r.value:g}" for r in wp.pareto.itertuples()))
-    target = args.target
-    best = cheapest_within(wp.table, target)
-    print(f"\ncheapest measured setting with max|phi - ref| <= {target:g}, and the cost at {target:g} "
-          "interpolated in log-log between the method's points (extrapolated where none reached it):")
-    print("| method | setting | error | wall s | steps | wall s at target |\n|---|---|---|---|---|---|")
-    for m in methods:
-        at, extrapolated = cost_at(wp, m, target)
-        label = f"{at:.3g}" + (" (extrapolated)" if extrapolated else "")
-        row = best[best["method"] == m]
-        if row.empty:
-            print(f"| {m} | none reached it | | | | {label} |")
-        else:
-            r = row.iloc[0]
-            print(f"| {m} | {r.setting} {r.value:g} | {r.error:.2g} | {r.wall_min:.3g} | {r.steps:.0f} | {label} |")
-    if not best.empty:
-        fastest = best.iloc[0]
-        for other in ("scipy-bdf", "tvd-ssprk3-jax", "tvd-jax"):
-            if other == fastest.method:
-                continue
-            at, extrapolated = cost_at(wp, other, target) if other in methods else (math.nan, False)
-            if math.isfinite(at):
-                print(f"{fastest.method} ({fastest.wall_min:.3g} s) is {at / fastest.wall_min:.1f}x faster than "
-                      f"{other} at {target:g}{' (extrapolated)' if extrapolated else ''}")
+    print(wp.table.drop(columns=["message"]).to_string(index=False, float_format=lambda v: f"{v:.3g}"))
+    summarise(wp, methods, args.target)
     if not args.quick:
         FIGURES.mkdir(exist_ok=True)
         wp.table.to_csv(FIGURES / "bench_main.csv", index=False)
@@ -178,7 +188,17 @@ def main(argv=None):
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--target", type=float, default=1e-5, help="max|phi - ref| the summary asks for")
     parser.add_argument("--quick", action="store_true", help="small grids, one round: a smoke run")
+    parser.add_argument("--summary", action="store_true",
+                        help="print the --main summary again from figures/bench_main.csv (no runs)")
     args = parser.parse_args(argv)
+    if args.summary:
+        import pandas as pd
+
+        from polyseg_mol.studies import WorkPrecision
+
+        table = pd.read_csv(FIGURES / "bench_main.csv")
+        summarise(WorkPrecision(table=table, norm="max"), list(dict.fromkeys(table["method"])), args.target)
+        return
     args.nz, args.ns = (40, 10) if args.quick else (200, 40)
     if args.quick:
         args.repeats = 1
