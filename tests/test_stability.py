@@ -42,7 +42,10 @@ def test_every_cell_is_classified_without_a_hang(tmp_path):
     assert set(grid.to_numpy().ravel()) <= set(_stability.CLASSES)
     assert grid.loc["nz=3", "tvd"] == "ok"
     assert grid.loc["never steady (paper flux)", "tvd"] == "partition"  # the paper's flux drifts
-    assert grid.loc["long", "tvd"] == "timeout" and grid.loc["long", "cvode"] == "ok"
+    assert grid.loc["long", "cvode"] == "ok"
+    # tvd predicts its cost from the stable step and says so at once, instead of running into the timeout
+    assert grid.loc["long", "tvd"] == "solver_error"
+    assert "steps to reach t_end = 1000" in smap.table.set_index(["scene", "method"]).loc[("long", "tvd"), "message"]
     assert grid.loc["never steady (paper flux)", "ida"] in ("solver_error", "timeout")  # IDA fails or grinds
     assert smap.plot(tmp_path / "map.png").stat().st_size > 0
 

@@ -44,10 +44,11 @@ def test_steady_time_matches_numpy(fig2_scene, solved):
 
 
 def test_max_steps_raises(fig2_scene):
-    with pytest.raises(pm.SolverError, match="too many steps") as info:
-        pm.solve(fig2_scene, method="tvd-jax", max_steps=3)
-    assert info.value.stats["steps"] == 3
-    assert 0 < info.value.t_reached < fig2_scene.t_end
+    """A run its stable step predicts beyond max_steps fails before the first step, as with numpy."""
+    for method in ("tvd-jax", "tvd"):
+        with pytest.raises(pm.SolverError, match="steps to reach t_end = 25, more than max_steps = 3") as info:
+            pm.solve(fig2_scene, method=method, max_steps=3)
+        assert info.value.stats["steps"] == 0 and info.value.t_reached == 0.0
 
 
 def test_reports_progress(fig2_scene, solved):

@@ -5,7 +5,8 @@ stepping contract.  It records the state at every requested output time,
 stops at the steady state when asked (the paper's criterion
 ``int int |dphi/dt| dz ds <= steady_tol``; the crossing time is
 ``t_steady``, later outputs are dropped and the state at the crossing is
-appended), enforces ``max_steps``, checks that the state stays finite,
+appended), enforces ``max_steps``, checks that the state stays finite and
+that an adaptive method has not stagnated,
 reports progress, and turns every failure into a
 :class:`~polyseg_mol.SolverError` carrying the statistics.
 
@@ -38,6 +39,9 @@ STAT_KEYS = ("steps", "rejected_steps", "rhs_evals", "jac_evals", "linear_solves
 
 NONFINITE = ("the state became NaN or infinite",
              "lower cfl or loosen rtol/atol, use a smooth limiter (vanalbada), or check the scene")
+
+STALL_WINDOW = 100  # steps of an adaptive method over which its progress is judged
+STALL_REL = 1e-6  # mean step, relative to t, below which a method that cannot finish has stagnated
 
 
 def empty_stats() -> dict:
@@ -141,6 +145,27 @@ class Run:
             self.compile_times[label] = self.compile_times.get(label, 0.0) + spent
 
 
+def _check_progress(recent, t_end, budget) -> None:
+    """Fail when the last ``STALL_WINDOW`` steps have stagnated.
+
+    Stagnation is a mean step below ``STALL_REL * t`` whose pace would not
+    reach ``t_end`` within the remaining step ``budget``: a step size that
+    has collapsed relative to t, or no progress at all.  Small steps near
+    ``t = 0`` (an initial layer) are not small relative to t.
+    """
+    if len(recent) <= STALL_WINDOW:
+        return
+    t = recent[-1]
+    mean = (t - recent[0]) / STALL_WINDOW
+    if mean >= STALL_REL * t or (mean > 0 and (t_end - t) / mean <= budget):
+        return
+    raise StepFailure(
+        f"stagnated: the last {STALL_WINDOW} steps advanced t by {t - recent[0]:.3g} (mean step {mean:.3g} "
+        f"at t = {t:.6g}); at that pace t_end = {t_end:g} is out of reach of max_steps",
+        "loosen rtol/atol, use a smooth limiter (vanalbada), or another method (cvode-gmres, cvode, "
+        "or an explicit tvd scheme for a non-stiff scene)")
+
+
 def integrate(stepper, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -> RawSolution:
     """Integrate ``stepper`` from ``t = 0`` to ``t_end``; see the module docstring."""
     run = stepper.run = Run(stepper, progress)
@@ -151,6 +176,7 @@ def integrate(stepper, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -
     out_t, out_y = [], []
     t_steady = None
     closest = (math.inf, 0.0)  # smallest steady criterion seen at a step's end, and when
+    recent = deque(maxlen=STALL_WINDOW + 1)  # t after the last calls of an adaptive stepper
 
     def record(t, y):
         y = np.array(y, dtype=float)
@@ -176,6 +202,9 @@ def integrate(stepper, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -
             stats["steps"] += stepper.advance(min(t_next, t_end), max_steps - stats["steps"])
             if not np.all(np.isfinite(stepper.y)):
                 raise StepFailure(*NONFINITE)
+            if stepper.adaptive:
+                recent.append(stepper.t)
+                _check_progress(recent, t_end, max_steps - stats["steps"])
             if steady_tol is not None:
                 t_steady = stepper.crossing(steady_tol)
                 seen = stepper.criterion_seen() if t_steady is None else None

@@ -8,7 +8,11 @@ recomputed every step from the model's terms (:meth:`Model.tendency_and_rate`)
 
     dt = cfl / (max|v| / dz + 2 D / dz^2)
 
-and shortened to land exactly on every output time.  The steady-state
+and shortened to land exactly on every output time.  The stable step also
+predicts the cost of the run: at the start and after every step, the steps
+taken plus ``(t_end - t) / dt`` must stay within ``max_steps``, so a scene
+that would take hours fails at once with the estimate (a steady-state stop
+may end a run sooner than ``t_end``; the estimate does not count on it).  The steady-state
 crossing is located linearly in the criterion within the last step, and the
 state there linearly between the step's end points.
 """
@@ -22,6 +26,7 @@ import numpy as np
 
 from .._diagnostics import crossing_time, steady_criterion
 from ._base import Integrator, define
+from ._loop import StepFailure
 from ._options import Real, max_steps
 
 # Shu-Osher form: stage k is a * phi_n + b * (u + dt L(u)) with u the last stage, whose L is
@@ -31,7 +36,7 @@ SSPRK2 = ((), (0.5, 0.5, 1.0))
 SSPRK3 = ((), (0.75, 0.25, 1.0), (1.0 / 3.0, 2.0 / 3.0, 0.5))
 
 TVD_OPTIONS = (Real("cfl", 0.4, "fraction of the stable explicit step", low=0.0, high=1.0, closed_high=True),
-               max_steps(10_000_000))
+               max_steps(1_000_000))
 
 
 class ExplicitTVD(Integrator):
@@ -42,7 +47,8 @@ class ExplicitTVD(Integrator):
     cfl : float
         Fraction of the stable step, in (0, 1]; default 0.4.
     max_steps : int
-        Steps allowed over the whole run; default 10 000 000.
+        Steps allowed over the whole run, taken or predicted from the
+        current stable step; default 1 000 000.
     """
 
     stages: ClassVar[tuple]
@@ -55,6 +61,22 @@ class ExplicitTVD(Integrator):
         self.dphi, self.rate = self._tendency(self.phi, 0.0)
         self.steady = steady_tol is not None
         self.crit = self.crit_old = self._criterion(self.dphi)
+        self.check_cost()
+
+    def check_cost(self, steps_now: int = 0) -> None:
+        """Fail when the steps taken (and ``steps_now`` not yet counted) plus those the
+        current stable step needs to reach ``t_end`` exceed ``max_steps``."""
+        rate, cfl, limit = float(self.rate), self.settings["cfl"], self.settings["max_steps"]
+        if not (rate > 0 and math.isfinite(rate)):
+            return
+        taken = self.run.stats["steps"] + steps_now
+        predicted = taken + (self.t_end - self.t) * rate / cfl
+        if predicted > limit:
+            raise StepFailure(
+                f"the stable step is {cfl / rate:.3g} at t = {self.t:.4g}: about {predicted:.3g} steps to "
+                f"reach t_end = {self.t_end:g}, more than max_steps = {limit}",
+                "use an implicit method (cvode-gmres or cvode), a coarser grid, or raise max_steps",
+                t=self.t, steps=steps_now)
 
     def _tendency(self, u, t):
         self.run.stats["rhs_evals"] += 1
@@ -81,6 +103,7 @@ class ExplicitTVD(Integrator):
         self.t_old, self.t = self.t, t_new
         self.dphi, self.rate = self._tendency(u, t_new)
         self.crit_old, self.crit = self.crit, self._criterion(self.dphi)
+        self.check_cost(1)
         return 1
 
     def criterion(self):

@@ -6,8 +6,9 @@ steady-state crossing.  The difference is where the steps run: from one
 output time to the next (or a step budget) they are a ``jax.lax.while_loop``
 inside one jitted float64 program, a single call into XLA with no Python per
 step.  The integration loop of :mod:`._loop` calls that program once per
-output interval, and at most every ``PROGRESS_EVERY`` steps when progress is
-reported.
+output interval, at most every ``CHECK_EVERY`` steps (the predicted cost is
+checked between calls, as in :mod:`._tvd`), and every ``PROGRESS_EVERY``
+steps when progress is reported.
 
 One program per model skeleton, scheme and steady stop on/off, compiled
 ahead of time and shared by the models of the skeleton; the model's
@@ -29,6 +30,7 @@ from ._base import define
 from ._tvd import SCHEMES, ExplicitTVD
 
 PROGRESS_EVERY = 200  # steps between progress reports
+CHECK_EVERY = 20_000  # steps between checks of the predicted cost
 
 
 def _build(model, stages, has_steady):
@@ -102,17 +104,18 @@ class CompiledTVD(ExplicitTVD):
         run.stats["rhs_evals"] += 1
         self._carry = (jnp.asarray(self.phi), dphi, rate, crit)
         self.crit = self.crit_old = float(crit)
+        self.rate = float(rate)
+        self.check_cost()
 
     def advance(self, t_next, budget):
         jax, _ = jax_modules()
-        if self.run.progress is not None:
-            budget = min(budget, PROGRESS_EVERY)
+        budget = min(budget, PROGRESS_EVERY if self.run.progress is not None else CHECK_EVERY)
         phi, dphi, rate, crit = self._carry
         c = self._advance(phi, dphi, rate, crit, self.t, float(t_next), self.settings["cfl"],
                           int(budget), self.tol)
         self._carry = (c["phi"], c["dphi"], c["rate"], c["crit"])
         host = jax.device_get({k: c[k] for k in ("t", "phi", "prev_t", "prev_phi", "crit", "prev_crit",
-                                                 "steps")})
+                                                 "steps", "rate")})
         steps = int(host["steps"])
         self.run.stats["rhs_evals"] += len(self.stages) * steps
         if steps:
@@ -120,6 +123,8 @@ class CompiledTVD(ExplicitTVD):
             self.prev_phi, self.phi = np.asarray(host["prev_phi"]), np.asarray(host["phi"])
             self.y = self.phi.reshape(-1)
             self.crit_old, self.crit = float(host["prev_crit"]), float(host["crit"])
+            self.rate = float(host["rate"])
+            self.check_cost(steps)
         return steps
 
 

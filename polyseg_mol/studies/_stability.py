@@ -168,22 +168,30 @@ def theoretical_cfl(limiter: str) -> float:
 
 
 def _stable(scene, method, cfl, steps) -> bool:
-    """Whether ``steps`` steps at ``cfl`` stay finite and non-negative (beyond round-off)."""
+    """Whether ``steps`` steps at ``cfl`` stay finite and non-negative (beyond round-off).
+
+    The stepper is driven directly, towards an end that never comes: the
+    probe is a number of steps, not a run to ``t_end`` (whose predicted cost
+    the integration loop would judge).
+    """
     from .._integrators import get_integrator
+    from .._integrators._loop import Run
     from .._model import model_and_initial_state
 
     model, phi0 = model_and_initial_state(scene)
-    integrator = get_integrator(method)(model, max_steps=steps)
-    integrator.settings["cfl"] = cfl  # past the option's (0, 1] on purpose: the limit is measured
-    try:
-        raw = integrator.integrate(phi0, np.array([0.0]), scene.t_end)
-    except Exception:  # noqa: BLE001 -- the SolverError of a state that became NaN, or too many steps
-        y = integrator.y
-        if y is None or not np.all(np.isfinite(y)):
+    stepper = get_integrator(method)(model)
+    stepper.settings.update(cfl=cfl, max_steps=math.inf)  # cfl past the option's (0, 1] on purpose
+    stepper.run = Run(stepper, None)
+    stepper.t = stepper.t_old = 0.0
+    stepper.t_end = math.inf
+    y0 = np.asarray(phi0, dtype=float).reshape(-1)
+    stepper.start(y0, np.array([0.0]), math.inf, None, stepper.run)
+    taken = 0
+    while taken < steps:
+        taken += stepper.advance(math.inf, steps - taken)
+        if not np.all(np.isfinite(stepper.y)):
             return False
-        raw = None
-    y = integrator.y if raw is None else raw.y[-1]
-    return bool(np.all(np.isfinite(y)) and np.min(y) >= -1e-12 * np.max(phi0))
+    return bool(np.min(stepper.y) >= -1e-12 * np.max(phi0))
 
 
 def cfl_limits(limiters=None, *, scene=None, method="tvd", steps=200, tol=0.01, high=2.0):

@@ -1,0 +1,44 @@
+"""Reliability at the extremes: runs that would grind or stall fail at once, saying why."""
+
+import pytest
+
+import polyseg_mol as pm
+from polyseg_mol._integrators._tvd_jax import CHECK_EVERY
+
+#: discrete sizes 0.01 and 1: valid, and the explicit step at t = 0 is tiny (velocity ~ 1/sbar^2)
+TINY_FINES = pm.Scene(sizes=[0.01, 1.0], mixture="fractions", fractions=(0.5, 0.5), C=1.0, D=0.0, nz=20,
+                      t_end=10.0, outputs=[0.0, 10.0])
+
+
+@pytest.mark.parametrize("method", ["tvd", "tvd-ssprk3", "tvd-jax"])
+def test_explicit_scheme_refuses_a_run_its_stable_step_predicts_too_long(method):
+    with pytest.raises(pm.SolverError, match=r"about [0-9.e+]+ steps to reach t_end = 10") as info:
+        pm.solve(TINY_FINES, method)
+    err = info.value
+    # the step falls from ~1e-3 to ~1e-5 as the first fines collect: caught within the first steps
+    # (the compiled loops check between calls of at most CHECK_EVERY steps)
+    assert 0 < err.stats["steps"] <= (CHECK_EVERY if method.endswith("-jax") else 50)
+    assert "max_steps = 1000000" in err.reason and "implicit method" in err.suggestion
+
+
+def test_the_prediction_follows_max_steps_as_the_step_shrinks():
+    scene = TINY_FINES.replace(t_end=0.05, outputs=[0.0, 0.05])
+    free = pm.solve(scene, "tvd", max_steps=10**7)
+    needed = free.stats["steps"]
+    first = pm.solve(scene.replace(t_end=1e-3, outputs=[0.0, 1e-3]), "tvd").stats["steps"]
+    assert needed > 1000 * first  # the step shrinks by orders of magnitude during the run
+    assert pm.solve(scene, "tvd", max_steps=needed).stats["steps"] == needed  # the estimate never overshoots
+    with pytest.raises(pm.SolverError, match="steps to reach t_end = 0.05") as info:
+        pm.solve(scene, "tvd", max_steps=needed // 2)
+    assert 0 < info.value.stats["steps"] < needed // 2  # caught as the step shrank, before the budget ran out
+
+
+def test_a_stalled_adaptive_method_fails_saying_it_stagnated():
+    """ida on five density bins without diffusion stalls near t = 0.1266 (steps that advance nothing)."""
+    from polyseg_mol.studies import extreme_scenes
+
+    scene = extreme_scenes()["densities, five bins"]
+    with pytest.raises(pm.SolverError, match="stagnated: the last 100 steps advanced t by") as info:
+        pm.solve(scene, "ida")
+    assert info.value.t_reached < scene.t_end
+    assert info.value.stats["steps"] < 10_000  # long before max_steps = 10^6
