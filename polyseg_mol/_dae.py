@@ -27,6 +27,8 @@ import numpy as np
 from ._operators import divergence
 from ._terms import TINY_FACE_MASS
 
+LU_FILL_CJ = 10.0  # the cj of the Jacobian whose LU fill is measured (IDA's cj is about 1/h)
+
 
 def dae_form(model) -> DAEForm:
     """The :class:`DAEForm` of ``model``, built once per model; its jitted functions are
@@ -61,6 +63,7 @@ class DAEForm:
         self.period = 2 * self.r + 1
         self._build_functions()
         self._build_pattern()
+        self._lu_fill = None
 
     # -- the residual --------------------------------------------------------
     def split(self, y, xp):
@@ -203,6 +206,20 @@ class DAEForm:
     @property
     def nnz(self) -> int:
         return self._rows.size
+
+    def lu_fill(self, y, cj: float = LU_FILL_CJ) -> float:
+        """``nnz(L + U) / nnz(J)`` of a sparse LU of the Jacobian at ``y`` (scipy's SuperLU,
+        COLAMD order, as SuperLU_MT orders it), computed once per form."""
+        if self._lu_fill is None:
+            import scipy.sparse as sp
+            from scipy.sparse.linalg import splu
+
+            p = self.pattern
+            jac = sp.csc_matrix((self.jacobian_data(np.asarray(y, dtype=float), cj), p.indices, p.indptr),
+                                shape=p.shape)
+            lu = splu(jac, permc_spec="COLAMD")
+            self._lu_fill = (lu.L.nnz + lu.U.nnz) / jac.nnz
+        return self._lu_fill
 
     @property
     def n_jvps(self) -> int:

@@ -1,5 +1,9 @@
 """Reliability at the extremes: runs that would grind or stall fail at once, saying why."""
 
+import subprocess
+import sys
+import textwrap
+
 import pytest
 
 import polyseg_mol as pm
@@ -42,3 +46,20 @@ def test_a_stalled_adaptive_method_fails_saying_it_stagnated():
         pm.solve(scene, "ida")
     assert info.value.t_reached < scene.t_end
     assert info.value.stats["steps"] < 10_000  # long before max_steps = 10^6
+
+
+def test_ida_refuses_a_system_superlu_mt_would_exit_on_and_the_process_lives():
+    """paper-fig2 at nz = 100, ns = 90: SuperLU_MT's factors overflow their allocation (measured: the
+    process exits with status 255); the fill check refuses the run with a SolverError instead."""
+    code = textwrap.dedent("""
+        import polyseg_mol as pm
+        scene = pm.Scene.builtin("paper-fig2").replace(nz=100, ns=90, t_end=0.05, outputs=None)
+        try:
+            pm.solve(scene, "ida")
+        except pm.SolverError as exc:
+            print("refused:", exc.reason, "|", exc.suggestion)
+    """)
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "refused: the sparse LU of the DAE Jacobian" in done.stdout and "cvode-gmres" in done.stdout
+    assert "Memory allocation failed" not in done.stdout + done.stderr

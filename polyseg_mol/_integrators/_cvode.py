@@ -61,7 +61,7 @@ class CVODE(SundialsIntegrator):
 CVODEBand = define(CVODE, "cvode", "SUNDIALS CVODE BDF, banded difference-quotient Jacobian",
                    linear_solver=BandDQ())
 CVODESparse = define(CVODE, "cvode-sparse", "SUNDIALS CVODE BDF, exact coloured-AD Jacobian, sparse LU "
-                     "(SuperLU_MT)", linear_solver=SparseExact(), takes_forcing=False,
+                     "(SuperLU_MT)", linear_solver=SparseExact(), takes_forcing=False, exact_jacobian=True,
                      options=tuple(o for o in CVODE.options if o.name != "backend"))
 CVODEGMRES = define(CVODE, "cvode-gmres", "SUNDIALS CVODE BDF, GMRES with Jacobian-vector products and "
                     "a per-size banded preconditioner", linear_solver=PreconditionedGMRES(),

@@ -10,12 +10,25 @@ from __future__ import annotations
 import numpy as np
 
 from .._dae import dae_form
+from ._loop import StepFailure
 from ._options import max_steps, tolerances
 from ._sundials import SundialsIntegrator, build_quietly
+
+#: SuperLU_MT (in scikit-sundae's SUNDIALS) allocates its factors once, for ``nnz(L + U)`` up to about
+#: this multiple of ``nnz(A)``, and exits the process when they need more.  Measured with the COLAMD
+#: fill of :meth:`~polyseg_mol._dae.DAEForm.lu_fill` on the paper scene: fills 17.7 (nz = 20,
+#: ns = 90) and 18.5 (200 x 80) run; 20.4 (100 x 90), 20.8 (400 x 90), 22.7 (100 x 100) and more exit.
+SUPERLU_MT_FILL = 20
+SAFE_LU_FILL = 19.0
 
 
 class IDA(SundialsIntegrator):
     """``ida``: variable-order BDF on the DAE with the sparse exact Jacobian.
+
+    Before the solver is built, the fill of a sparse LU of the initial
+    Jacobian is measured; a system whose factors would not fit SuperLU_MT's
+    allocation (which ends the process instead of failing) is refused with a
+    :class:`~polyseg_mol.SolverError` that suggests ``cvode-gmres``.
 
     Options
     -------
@@ -30,6 +43,7 @@ class IDA(SundialsIntegrator):
                    "exact sparse Jacobian")
     options = (*tolerances(), max_steps(1_000_000))
     backend = "jax"
+    exact_jacobian = True
 
     @classmethod
     def unsupported(cls, model, settings):
@@ -44,6 +58,13 @@ class IDA(SundialsIntegrator):
         run.jax()
         dae = dae_form(self.model)
         yy0, yp0 = dae.initial_state(y0.reshape(self.shape))
+        fill = dae.lu_fill(yy0)
+        if fill > SAFE_LU_FILL:
+            raise StepFailure(
+                f"the sparse LU of the DAE Jacobian ({dae.n} unknowns, {dae.nnz} non-zeros) fills to "
+                f"{fill:.1f} times its non-zeros, beyond the {SUPERLU_MT_FILL}x that SuperLU_MT allocates; "
+                "it would end the process when that runs out, so the run is refused",
+                "use cvode-gmres (matrix-free, O(N) memory) or fewer size classes", t=0.0)
         run.warm("dae-residual", dae.residual_jit, yy0, yp0)
         run.warm("dae-jacobian", dae.jacobian_data, yy0, 1.0)
 

@@ -43,6 +43,7 @@ class SundialsIntegrator(Integrator):
 
     adaptive = True
     count_solver_jacobians = False  # take jac_evals from the solver (its own DQ Jacobians)
+    exact_jacobian = False  # True where the Newton matrix is exact (its hint then suggests cvode-gmres)
 
     def begin(self, solver, *initial):
         self.solver = solver
@@ -57,7 +58,10 @@ class SundialsIntegrator(Integrator):
         if self.count_solver_jacobians:
             self.run.stats["jac_evals"] = int(res.njev)
         if not res.success:
-            raise StepFailure(res.message, SUGGESTIONS.get(res.status, "loosen rtol/atol"))
+            hint = SUGGESTIONS.get(res.status, "loosen rtol/atol")
+            if res.status == -4 and self.exact_jacobian:
+                hint = "use a smooth limiter (vanalbada), or cvode-gmres"
+            raise StepFailure(res.message, hint)
         t_new = float(res.t)
         steps = int(t_new > self.t)
         self.t_old, self.t = self.t, t_new
