@@ -164,8 +164,10 @@ class Result:
         from ._files import publish
 
         path = Path(path)
+        if not path.parent.is_dir():
+            raise FileNotFoundError(f"{str(path)!r}: its directory {str(path.parent)!r} does not exist")
         parts = self._dataset_parts()
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
         os.close(fd)
         try:
             _netcdf.write(tmp, *parts)

@@ -18,7 +18,7 @@ import numpy as np
 
 from ._errors import SceneError
 from ._limiters import LIMITERS
-from ._scene_fields import _BIN_FIELDS, _DOTTED, _PATHS, _choice, _fail, _integer, _number, _numbers
+from ._scene_fields import _BIN_FIELDS, _DOTTED, _PATHS, _choice, _fail, _integer, _mapping, _number, _numbers
 from ._shear import PROFILES
 
 FLUXES = ("consistent", "paper")
@@ -56,7 +56,7 @@ class Scene:
     name, description : str
         Labels carried into results and files.
     nz : int
-        Number of finite-volume cells in ``z`` (``grid.nz``, >= 3).
+        Number of finite-volume cells in ``z`` (``grid.nz``, 3 ... 10^7).
     s_min, s_max, ns : float, float, int
         Continuous grainsize bins: ``ns`` equal bins on ``[s_min, s_max]``
         (``sizes.*``).  Give these *or* ``sizes``.
@@ -90,7 +90,7 @@ class Scene:
         (eq. 2.20, default) or a uniform ``K``; it scales the segregation
         velocity as ``gammadot / K``.
     t_end : float
-        End of the run (> 0).
+        End of the run, in (0, 1e9].
     outputs : sequence of float, optional
         Output times in [0, t_end], increasing; default 51 equally spaced.
     limiter : str
@@ -305,7 +305,7 @@ class Scene:
         Keys are dotted TOML names (``section.key``) or plain field names.
         """
         changes = {}
-        for key, value in overrides.items():
+        for key, value in _mapping("overrides", overrides).items():
             field = _DOTTED.get(key, key if key in _PATHS else None)
             if field is None:
                 raise SceneError(f"{key}: unknown scene key; valid keys are {', '.join(_DOTTED)}")
@@ -317,7 +317,7 @@ class Scene:
         """Build a scene from a nested mapping with the TOML layout."""
         kwargs = {}
         lookup = {(sec, key): field for field, (sec, key) in _PATHS.items()}
-        for sec, body in data.items():
+        for sec, body in _mapping("scene", data).items():
             if (None, sec) in lookup:
                 kwargs[lookup[(None, sec)]] = body
                 continue
@@ -341,8 +341,9 @@ class Scene:
         try:
             with path.open("rb") as fh:
                 data = tomllib.load(fh)
-        except FileNotFoundError:
-            raise SceneError(f"scene file {str(path)!r} does not exist") from None
+        except OSError as exc:
+            reason = "does not exist" if isinstance(exc, FileNotFoundError) else f"cannot be read ({exc.strerror})"
+            raise SceneError(f"scene file {str(path)!r} {reason}") from None
         except tomllib.TOMLDecodeError as exc:
             raise SceneError(f"scene file {str(path)!r} is not valid TOML: {exc}") from None
         return cls.from_dict(data)

@@ -39,6 +39,11 @@ _DOTTED = {f"{sec}.{key}" if sec else key: field for field, (sec, key) in _PATHS
 _BIN_FIELDS = ("s_min", "s_max", "ns")
 
 
+#: largest values: cells in z (beyond, one field of phi would not fit in memory); the end time (the
+#: paper's runs end at t ~ 25; beyond, step counts t_end / dt overflow)
+MAXIMA = {"nz": 10**7, "t_end": 1e9}
+
+
 def _dotted(field: str) -> str:
     sec, key = _PATHS[field]
     return f"{sec}.{key}" if sec else key
@@ -60,6 +65,8 @@ def _number(field, value, *, positive=False, nonneg=False, allow_none=False):
         raise _fail(field, f"must be > 0, got {value!r}")
     if nonneg and value < 0:
         raise _fail(field, f"must be >= 0, got {value!r}")
+    if value > MAXIMA.get(field, math.inf):
+        raise _fail(field, f"must be <= {MAXIMA[field]:g}, got {value!r}")
     return value
 
 
@@ -68,9 +75,20 @@ def _integer(field, value, minimum, allow_none=False):
         return None
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise _fail(field, f"must be an integer, got {value!r}")
-    if value < minimum:
-        raise _fail(field, f"must be an integer >= {minimum}, got {value!r}")
+    maximum = MAXIMA.get(field)
+    if value < minimum or (maximum is not None and value > maximum):
+        bounds = f">= {minimum}" if maximum is None else f"in [{minimum}, {maximum:.0e}]"
+        raise _fail(field, f"must be an integer {bounds}, got {value!r}")
     return int(value)
+
+
+def _mapping(what, value):
+    """``value`` if it is a mapping, else a SceneError naming ``what``."""
+    from collections.abc import Mapping
+
+    if not isinstance(value, Mapping):
+        raise SceneError(f"{what}: expected a mapping, got {type(value).__name__}")
+    return value
 
 
 def _numbers(field, value, allow_none=True, **kw):

@@ -98,7 +98,7 @@ def solve(scene, method: str = "tvd", t_eval=None, rtol=None, atol=None, *,
     t_end = scene.t_end if steady_tol is not None else float(t_eval[-1])
     raw = integrator.integrate(phi0, t_eval, t_end, steady_tol=steady_tol, progress=progress)
     phi = raw.y.reshape(len(raw.t), model.nz, model.ns)
-    stats = {k: (None if v is None else float(v) if k.endswith("time") else int(v))
+    stats = {k: (None if v is None else float(v) if k.endswith("time") or k == "min_phi" else int(v))
              for k, v in raw.stats.items()}
     return Result(scene=scene, model=model, method=method, t=raw.t, phi=phi,
                   stats=stats, t_steady=raw.t_steady, backend=raw.backend,

@@ -249,6 +249,7 @@ def _summary(result) -> str:
         + ", ".join(f"{k} {sbar[i]:.4f} (z = {z[i]:.3g})" for k, i in cells.items()),
         f"mass error       max over t {result.mass_error.max():.3g}",
         f"partition error  max over t {result.partition_error.max():.3g}",
+        f"smallest phi     {stat('min_phi', '{:.3g}')} (at the steps' ends and outputs)",
         f"steps            {stat('steps')} (rejected {stat('rejected_steps')})",
         f"RHS evaluations  {stat('rhs_evals')}",
         f"wall time        {stat('wall_time', '{:.3g}')} s",

@@ -63,3 +63,57 @@ def test_ida_refuses_a_system_superlu_mt_would_exit_on_and_the_process_lives():
     assert done.returncode == 0, done.stderr[-2000:]
     assert "refused: the sparse LU of the DAE Jacobian" in done.stdout and "cvode-gmres" in done.stdout
     assert "Memory allocation failed" not in done.stdout + done.stderr
+
+
+def test_cvode_nonnegative_option_trades_negativity_for_conservation():
+    """The uniform-shear bimixture without diffusion: CVODE's state dips below zero at the sorting
+    front; its inequality constraints (``nonnegative=True``) bring it 20x closer to zero, and the
+    mass error they cause is reported, not hidden."""
+    from polyseg_mol.studies import extreme_scenes
+
+    scene = extreme_scenes()["uniform shear bimixture D=0"]
+    free = pm.solve(scene, "cvode")
+    kept = pm.solve(scene, "cvode", nonnegative=True)
+    assert free.stats["min_phi"] < -1e-8 * free.phi[0].max()  # measured -1.7e-8
+    assert 0.1 * free.stats["min_phi"] < kept.stats["min_phi"] < 0  # measured -6e-10
+    assert kept.stats["steps"] <= 1.1 * free.stats["steps"]
+    assert kept.stats["min_phi"] <= float(kept.phi.min())
+    assert free.mass_error.max() < 1e-12 < kept.mass_error.max() < 1e-7  # measured 3.6e-14 and 1.3e-8
+
+
+SMALL = pm.Scene.builtin("paper-fig2").replace(t_end=0.1, outputs=[0.0, 0.1])
+
+
+@pytest.mark.parametrize("call, error, message", [
+    (lambda: pm.solve(SMALL, "cvode-gmres", krylov_dim="a"), ValueError, "option 'krylov_dim'.*integer >= 1"),
+    (lambda: pm.solve(SMALL, "cvode-gmres", krylov_dim=0), ValueError, "option 'krylov_dim'.*integer >= 1"),
+    (lambda: pm.solve(SMALL, "scipy-bdf", max_steps=None), ValueError, "option 'max_steps'"),
+    (lambda: pm.solve(SMALL, "ida", max_steps=1.5), ValueError, "option 'max_steps'"),
+    (lambda: pm.solve(SMALL, "tvd", t_eval="0,1"), pm.SceneError, "t_eval: must be a sequence"),
+    (lambda: pm.solve(SMALL, "tvd", steady_tol=True), ValueError, "steady_tol: must be a positive"),
+    (lambda: pm.Scene.from_toml("."), pm.SceneError, "cannot be read"),
+    (lambda: pm.Scene.from_dict(None), pm.SceneError, "scene: expected a mapping, got NoneType"),
+    (lambda: SMALL.override([1, 2]), pm.SceneError, "overrides: expected a mapping, got list"),
+    (lambda: pm.Scene(sizes=[0.5, 1.0], nz=10**12), pm.SceneError, r"grid.nz: must be an integer in \[3, 1e\+07\]"),
+    (lambda: pm.Scene(sizes=[0.5, 1.0], t_end=1e308), pm.SceneError, r"time.t_end: must be <= 1e\+09"),
+    (lambda: pm.Scene(sizes=[0.5, 1.0], mixture="fractions", fractions=(True, False)), pm.SceneError,
+     "mixture.fractions: must be a number, got True"),
+])
+def test_api_inputs_get_one_clear_error_naming_them(call, error, message):
+    with pytest.raises(error, match=message):
+        call()
+
+
+def test_to_netcdf_names_the_missing_directory_of_the_users_path(tmp_path):
+    with pytest.raises(FileNotFoundError, match="nodir' does not exist"):
+        pm.solve(SMALL, "tvd").to_netcdf(tmp_path / "nodir" / "x.nc")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("method", ["tvd", "cvode", "ida", "scipy-bdf"])
+def test_a_criterion_met_at_t0_is_a_steady_time_of_0_with_one_output(method):
+    """fig4b with C = 0.05 and sizes (0.9, 1): the criterion is below 0.01 already at t = 0."""
+    scene = pm.Scene.builtin("fig4b").replace(C=0.05, sizes=(0.9, 1.0))
+    result = pm.solve(scene, method, steady_tol=0.01)
+    assert result.t_steady == 0.0 and result.t.tolist() == [0.0]
+    assert pm.segregation_time(scene, method=method) == 0.0 == pm.segregation_time(result)

@@ -153,11 +153,14 @@ def test_fig2_conserves_mass_and_partition(method, outcome, fig2_scene):
 
 @pytest.mark.parametrize("method", FIG2_CASES)
 def test_stats_have_every_key(method, outcome, fig2_scene):
-    stats = _fig2(outcome, fig2_scene, method).stats
+    result = _fig2(outcome, fig2_scene, method)
+    stats = result.stats
     assert set(STAT_KEYS) <= set(stats), f"missing {sorted(set(STAT_KEYS) - set(stats))}"
     for key in STAT_KEYS:
         v = stats[key]
-        assert v is None or (isinstance(v, (int, float)) and not isinstance(v, bool) and v >= 0), (key, v)
+        assert v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)
+                             and (v >= 0 or key == "min_phi")), (key, v)
+    assert stats["min_phi"] <= float(result.phi.min())  # every output is among the states it has seen
     assert isinstance(stats["steps"], int) and 0 < stats["steps"] <= STEP_BUDGET
     assert stats["wall_time"] > 0
 

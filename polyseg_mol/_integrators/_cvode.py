@@ -9,8 +9,8 @@ import numpy as np
 from ._backend import backend_option, resolve, rhs_function
 from ._base import define
 from ._cvode_linear import BandDQ, LinearSolver, PreconditionedGMRES, SparseExact
-from ._options import Choice, Integer, max_steps, tolerances
-from ._sundials import SundialsIntegrator, build_quietly
+from ._options import Choice, Integer, max_steps, nonnegative, tolerances
+from ._sundials import SundialsIntegrator, build_quietly, constraints
 
 
 class CVODE(SundialsIntegrator):
@@ -28,11 +28,18 @@ class CVODE(SundialsIntegrator):
         Array library of the RHS (and of the Jacobian products of
         ``cvode-gmres``); see :mod:`._backend`.  ``cvode-sparse`` always uses
         JAX, whose automatic differentiation gives its exact Jacobian.
+    nonnegative : bool
+        Constrain ``phi >= 0`` with SUNDIALS' inequality constraints (default
+        False).  Where a step would make a volume fraction negative, CVODE
+        shortens it and adjusts the correction of the violating components;
+        measured on the uniform-shear bimixture without diffusion, the most
+        negative ``phi`` goes from -1.7e-8 to -6e-10, but the volume of each
+        size is then kept only to 1.3e-8 instead of 4e-14.
     """
 
     linear_solver: ClassVar[LinearSolver]
     options = (*tolerances(), Choice("lmm", "BDF", "linear multistep family", choices=("BDF", "Adams")),
-               max_steps(1_000_000), backend_option())
+               max_steps(1_000_000), backend_option(), nonnegative())
 
     takes_forcing = True
 
@@ -52,7 +59,8 @@ class CVODE(SundialsIntegrator):
         lin = self.linear_solver
         self.count_solver_jacobians = lin.solver_counts_jacobians
         opts = dict(method=self.settings["lmm"], rtol=self.settings["rtol"], atol=self.settings["atol"],
-                    **lin.options(self.model, run, y0, self.settings, self.backend))
+                    **lin.options(self.model, run, y0, self.settings, self.backend),
+                    **constraints(y0.size, self.settings))
         self.begin(build_quietly(sun.cvode.CVODE, rhsfn, **opts), y0)
         if not lin.counts_linear_solves:
             stats["linear_solves"] = None  # not exposed for direct solvers

@@ -36,6 +36,10 @@ class IDA(SundialsIntegrator):
         Tolerances (default 1e-6, 1e-9).
     max_steps : int
         Internal steps allowed over the whole run (default 1 000 000).
+
+    No ``nonnegative`` option as for CVODE: scikit-sundae's IDA rejects a
+    constraint vector on the ``phi`` part of this DAE (``IDASetConstraints``:
+    illegal values), and the trial ended in a segmentation fault.
     """
 
     name = "ida"

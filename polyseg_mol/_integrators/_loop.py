@@ -11,7 +11,9 @@ reports progress, and turns every failure into a
 :class:`~polyseg_mol.SolverError` carrying the statistics.
 
 Statistics (:data:`STAT_KEYS`): counts are exact or ``None`` where the
-method does not expose them; ``wall_time`` excludes what ``compile_time``
+method does not expose them; ``min_phi`` is the smallest volume fraction
+density at any step's end or output (below zero where a method lost
+positivity); ``wall_time`` excludes what ``compile_time``
 reports: importing JAX (or scikit-sundae, scipy.integrate) the first time,
 compiling or loading from the persistent cache (:mod:`polyseg_mol.cache`), and the first call of a jitted
 function.  ``cache_hits`` and ``cache_misses`` count the programs the run
@@ -35,7 +37,7 @@ from .._errors import SolverError
 from .._jax import CACHE_EVENTS
 
 STAT_KEYS = ("steps", "rejected_steps", "rhs_evals", "jac_evals", "linear_solves",
-             "wall_time", "compile_time", "cache_hits", "cache_misses")
+             "wall_time", "compile_time", "cache_hits", "cache_misses", "min_phi")
 
 NONFINITE = ("the state became NaN or infinite",
              "lower cfl or loosen rtol/atol, use a smooth limiter (vanalbada), or check the scene")
@@ -182,6 +184,7 @@ def integrate(stepper, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -
         y = np.array(y, dtype=float)
         if not np.all(np.isfinite(y)):
             raise StepFailure(*NONFINITE, t=t)
+        stats["min_phi"] = min(stats["min_phi"], float(np.min(y)))
         out_t.append(float(t))
         out_y.append(y)
 
@@ -189,6 +192,7 @@ def integrate(stepper, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -
         y0 = np.asarray(phi0, dtype=float).reshape(-1)
         if not np.all(np.isfinite(y0)):
             raise StepFailure("the initial state is not finite", "check the scene's initial mixture")
+        stats["min_phi"] = float(np.min(y0))
         stepper.start(y0, np.asarray(t_eval, dtype=float), float(t_end), steady_tol, run)
         targets = deque(float(t) for t in t_eval)
         if steady_tol is not None and stepper.criterion() <= steady_tol:
@@ -202,6 +206,7 @@ def integrate(stepper, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -
             stats["steps"] += stepper.advance(min(t_next, t_end), max_steps - stats["steps"])
             if not np.all(np.isfinite(stepper.y)):
                 raise StepFailure(*NONFINITE)
+            stats["min_phi"] = min(stats["min_phi"], float(np.min(stepper.y)))
             if stepper.adaptive:
                 recent.append(stepper.t)
                 _check_progress(recent, t_end, max_steps - stats["steps"])

@@ -122,3 +122,8 @@ def tolerances(rtol=1e-6, atol=1e-9) -> tuple[Option, Option]:
 def max_steps(default: int) -> Option:
     """The step budget of a run: a run that needs more fails with ``SolverError``."""
     return Integer("max_steps", default, "steps allowed over the whole run", minimum=1)
+
+
+def nonnegative() -> Option:
+    """SUNDIALS' inequality constraints ``phi >= 0`` (CVODE and IDA)."""
+    return Flag("nonnegative", False, "constrain phi >= 0 (SUNDIALS inequality constraints)")

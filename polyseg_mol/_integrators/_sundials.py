@@ -34,6 +34,18 @@ def build_quietly(cls, *args, **kwargs):
         return cls(*args, **kwargs)
 
 
+def constraints(n_phi: int, settings) -> dict:
+    """The solver options that constrain the first ``n_phi`` unknowns (``phi``) to ``>= 0``.
+
+    SUNDIALS shrinks a step whose result would violate them and adjusts the
+    correction of the violating components; nothing happens where ``phi``
+    stays non-negative.
+    """
+    if not settings["nonnegative"]:
+        return {}
+    return {"constraints_idx": np.arange(n_phi), "constraints_type": np.ones(n_phi, dtype=int)}
+
+
 class SundialsIntegrator(Integrator):
     """Common stepping of CVODE and IDA; subclasses build ``self.solver`` in ``start``.
 

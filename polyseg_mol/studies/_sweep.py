@@ -13,7 +13,7 @@ from ._store import PointStore
 from ._worker import check_quantities
 
 STAT_NAMES = ("steps", "rejected_steps", "rhs_evals", "jac_evals", "linear_solves", "wall_time", "compile_time",
-              "peak_rss_mb")
+              "min_phi", "peak_rss_mb")
 #: extra dimension names of the built-in profiles
 PROFILE_DIMS = {"sbar": ("cell",), "phi": ("output", "cell", "class"), "t": ("output",)}
 
