@@ -9,7 +9,6 @@ is written.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 REFERENCES = ("none", "steady", "riemann", "manufactured")
@@ -114,17 +113,13 @@ def _outputs_of(args, check_writable):
 
 def _write(table_ds, frame, nc, csv):
     """Write ``table_ds`` (netCDF) and ``frame`` (CSV) atomically, both or neither."""
-    import tempfile
+    from ._files import publish, temporary_beside
 
     written = []
     try:
         for path, writer in ((nc, table_ds.to_netcdf), (csv, lambda p: frame.to_csv(p, index=False))):
-            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-            os.close(fd)
-            written.append(tmp)
-            writer(tmp)
-        from ._files import publish
-
+            written.append(temporary_beside(path))
+            writer(written[-1])
         for tmp, path in zip(written, (nc, csv), strict=True):
             publish(tmp, path)
     finally:

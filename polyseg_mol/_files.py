@@ -1,14 +1,98 @@
-"""Files that appear whole: a finished temporary file moved into place with the user's permissions."""
+"""Files that appear whole: a finished temporary file moved into place.
+
+A new file gets the permissions the umask gives it; a file that is replaced
+keeps its mode; a symlink stays a symlink and its target is replaced.  A
+write that fails, or is interrupted, leaves nothing behind.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import os
+import stat
+import tempfile
+from pathlib import Path
+
+
+def destination(path) -> Path:
+    """Where writing ``path`` lands: the file itself, or a symlink's final target."""
+    return Path(os.path.realpath(path))
+
+
+def temporary_beside(path, suffix: str = ".tmp") -> str:
+    """A new empty temporary file in the directory of :func:`destination` ``(path)``."""
+    target = destination(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix, dir=target.parent)
+    os.close(fd)
+    return tmp
 
 
 def publish(tmp, path) -> None:
-    """Give ``tmp`` (made 0600 by ``mkstemp``) the permissions a new file gets under the umask, then
-    move it to ``path`` atomically."""
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
-    os.replace(tmp, path)
+    """Move the finished ``tmp`` (made 0600 by ``mkstemp``) onto :func:`destination` ``(path)``
+    atomically, with the mode of the file it replaces or, for a new file, the umask's."""
+    target = destination(path)
+    try:
+        mode = stat.S_IMODE(os.stat(target).st_mode)
+    except FileNotFoundError:
+        umask = os.umask(0)
+        os.umask(umask)
+        mode = 0o666 & ~umask
+    os.chmod(tmp, mode)
+    os.replace(tmp, target)
+
+
+@contextlib.contextmanager
+def written(path, suffix: str = ".tmp"):
+    """Yield a temporary file to write ``path``'s content into; publish it on success, remove it
+    on any failure or interruption."""
+    tmp = temporary_beside(path, suffix)
+    try:
+        yield tmp
+        publish(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def check_writable(path, option: str) -> Path:
+    """Check, before any work, that ``path`` can be written as a new file.
+
+    The directory must exist and accept a new file (probed by creating and
+    removing a temporary file), and ``path`` must not be a directory or an
+    existing read-only file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The output file.
+    option : str
+        The option that named it, for the error message (e.g. ``"--out"``).
+
+    Returns
+    -------
+    pathlib.Path
+
+    Raises
+    ------
+    ValueError
+        Naming ``option`` and the reason.
+    """
+    path = Path(path)
+    parent = path.parent
+    if str(path) == "" or path.name in ("", ".", ".."):
+        raise ValueError(f"{option}: {str(path)!r} is not a file name")
+    if path.is_dir():
+        raise ValueError(f"{option}: {str(path)!r} is a directory")
+    if not parent.is_dir():
+        raise ValueError(f"{option}: directory {str(parent)!r} does not exist")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise ValueError(f"{option}: {str(path)!r} exists and is read-only")
+    parent = destination(path).parent  # where the temporary file of the write goes
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".polyseg-probe-", dir=parent)
+    except OSError as exc:
+        reason = exc.strerror or str(exc)
+        raise ValueError(f"{option}: cannot write to directory {str(parent)!r} ({reason})") from None
+    os.close(fd)
+    os.unlink(probe)
+    return path

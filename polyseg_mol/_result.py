@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -157,22 +156,15 @@ class Result:
         once it is complete; a failure leaves nothing behind.  Returns the
         path as a :class:`pathlib.Path`.
         """
-        import tempfile
         from pathlib import Path
 
         from . import _netcdf
-        from ._files import publish
+        from ._files import written
 
         path = Path(path)
         if not path.parent.is_dir():
             raise FileNotFoundError(f"{str(path)!r}: its directory {str(path.parent)!r} does not exist")
         parts = self._dataset_parts()
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        os.close(fd)
-        try:
+        with written(path) as tmp:
             _netcdf.write(tmp, *parts)
-            publish(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
         return path

@@ -11,18 +11,18 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import tempfile
 import tomllib
 from pathlib import Path
 
 from . import _cli_studies, _integrators
 from ._errors import SceneError, SolverError
+from ._files import check_writable
 from ._progress import ProgressBar
 from ._scene import Scene, builtin_scenes
 from ._solve import solve
 
 PROG = "polyseg"
-EXIT_OK, EXIT_SOLVER, EXIT_USAGE, EXIT_INTERRUPT = 0, 1, 2, 130
+EXIT_OK, EXIT_SOLVER, EXIT_USAGE, EXIT_INTERRUPT, EXIT_TERMINATED = 0, 1, 2, 130, 143
 
 
 class _UsageError(Exception):
@@ -166,49 +166,6 @@ def load_scene(spec: str) -> Scene:
     if looks_like_path or (spec not in builtin_scenes() and path.is_file()):
         return Scene.from_toml(path)
     return Scene.builtin(spec)
-
-
-def check_writable(path, option: str) -> Path:
-    """Check, before any work, that ``path`` can be written as a new file.
-
-    The directory must exist and accept a new file (probed by creating and
-    removing a temporary file), and ``path`` must not be a directory or an
-    existing read-only file.
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-        The output file.
-    option : str
-        The option that named it, for the error message (e.g. ``"--out"``).
-
-    Returns
-    -------
-    pathlib.Path
-
-    Raises
-    ------
-    ValueError
-        Naming ``option`` and the reason.
-    """
-    path = Path(path)
-    parent = path.parent
-    if str(path) == "" or path.name in ("", ".", ".."):
-        raise ValueError(f"{option}: {str(path)!r} is not a file name")
-    if path.is_dir():
-        raise ValueError(f"{option}: {str(path)!r} is a directory")
-    if not parent.is_dir():
-        raise ValueError(f"{option}: directory {str(parent)!r} does not exist")
-    if path.exists() and not os.access(path, os.W_OK):
-        raise ValueError(f"{option}: {str(path)!r} exists and is read-only")
-    try:
-        fd, probe = tempfile.mkstemp(prefix=".polyseg-probe-", dir=parent)
-    except OSError as exc:
-        reason = exc.strerror or str(exc)
-        raise ValueError(f"{option}: cannot write to directory {str(parent)!r} ({reason})") from None
-    os.close(fd)
-    os.unlink(probe)
-    return path
 
 
 # -- commands -----------------------------------------------------------------
@@ -373,10 +330,12 @@ def main(argv=None) -> int:
     int
         Exit code: 0 success, 1 the solver failed (``SolverError``), 2 bad
         input (unknown scene, key, method or option, invalid value, unwritable
-        output, unreadable file), 130 interrupted.  Errors are reported as one
+        output, unreadable file), 130 interrupted (Ctrl-C), 143 terminated
+        (SIGTERM).  Errors are reported as one
         line ``polyseg: error: <message>`` on stderr.
     """
     parser = _build_parser()
+    previous = _on_sigterm(_terminate)
     try:
         args = parser.parse_args(argv)
         return _COMMANDS[args.command](args)
@@ -393,6 +352,28 @@ def main(argv=None) -> int:
         return _fail(_one_line(exc), EXIT_USAGE)
     except KeyboardInterrupt:
         return _fail("interrupted", EXIT_INTERRUPT)
+    except _Terminated:
+        return _fail("terminated (SIGTERM); nothing was written", EXIT_TERMINATED)
+    finally:
+        _on_sigterm(previous)
+
+
+class _Terminated(BaseException):
+    """SIGTERM, raised where the process is, so that writes unwind as for Ctrl-C."""
+
+
+def _terminate(signum, frame):
+    raise _Terminated
+
+
+def _on_sigterm(handler):
+    """Install ``handler`` for SIGTERM (main thread only); return the one it replaces."""
+    import signal
+    import threading
+
+    if handler is None or threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGTERM, handler)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -6,8 +6,6 @@ backend state), so it works headless and inside other programs.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -157,21 +155,8 @@ def plot_fig2(data, path, *, times=None):
     fig.legend(handles, labels, loc="outside lower center", ncols=min(len(idx), 6), frameon=False,
                fontsize="small")
 
-    parent = path.parent
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp.{fmt}", dir=parent)
-    os.close(fd)
-    try:
+    from ._files import written
+
+    with written(path, suffix=f".tmp.{fmt}") as tmp:
         fig.savefig(tmp, format=fmt)
-        _default_mode(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return path
-
-
-def _default_mode(tmp) -> None:
-    # mkstemp creates 0600 files; give the figure the mode a plain open() would.
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)

@@ -1,8 +1,12 @@
 """Reliability at the extremes: runs that would grind or stall fail at once, saying why."""
 
+import os
+import signal
+import stat
 import subprocess
 import sys
 import textwrap
+import time
 
 import pytest
 
@@ -117,3 +121,61 @@ def test_a_criterion_met_at_t0_is_a_steady_time_of_0_with_one_output(method):
     result = pm.solve(scene, method, steady_tol=0.01)
     assert result.t_steady == 0.0 and result.t.tolist() == [0.0]
     assert pm.segregation_time(scene, method=method) == 0.0 == pm.segregation_time(result)
+
+
+def _times(path):
+    import netCDF4
+
+    with netCDF4.Dataset(path) as nc:
+        return nc["t"][:].tolist()
+
+
+def test_replacing_a_file_keeps_its_mode_and_writes_through_a_symlink(tmp_path):
+    result = pm.solve(SMALL, "tvd")
+    private = tmp_path / "private.nc"
+    private.write_bytes(b"old")
+    os.chmod(private, 0o600)
+    result.to_netcdf(private)
+    assert stat.S_IMODE(private.stat().st_mode) == 0o600 and _times(private) == result.t.tolist()
+    elsewhere = tmp_path / "data"
+    elsewhere.mkdir()
+    target = elsewhere / "run.nc"
+    target.write_bytes(b"old")
+    link = tmp_path / "link.nc"
+    link.symlink_to(target)
+    result.to_netcdf(link)
+    assert link.is_symlink() and os.readlink(link) == str(target)
+    assert _times(target) == result.t.tolist()
+    assert sorted(p.name for p in elsewhere.iterdir()) == ["run.nc"]  # no temporary file left
+
+
+@pytest.mark.parametrize("signum, code, word",
+                         [(signal.SIGTERM, 143, "terminated"), (signal.SIGINT, 130, "interrupted")])
+def test_a_signal_during_a_run_ends_the_cli_with_a_message_and_the_old_file_untouched(tmp_path, signum, code, word):
+    out = tmp_path / "r.nc"
+    out.write_bytes(b"old")
+    cmd = [sys.executable, "-m", "polyseg_mol", "run", "paper-fig2", "--set", "grid.nz=200", "--set", "sizes.ns=40",
+           "--out", str(out)]  # tvd: about a minute on 2 cores
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(4.0)
+    assert proc.poll() is None  # still solving
+    proc.send_signal(signum)
+    _, err = proc.communicate(timeout=20)
+    assert proc.returncode == code and f"polyseg: error: {word}" in err and "Traceback" not in err
+    assert out.read_bytes() == b"old" and sorted(p.name for p in tmp_path.iterdir()) == ["r.nc"]
+
+
+@pytest.mark.parametrize("signum, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_a_signal_during_the_write_leaves_the_old_file_and_no_temporary_file(tmp_path, signum, code):
+    """phi of 2000 x 200 cells at 51 outputs (163 MB): the signal lands while the file is written."""
+    out = tmp_path / "r.nc"
+    out.write_bytes(b"old")
+    cmd = [sys.executable, "-m", "polyseg_mol", "run", "paper-fig2", "--set", "grid.nz=2000", "--set", "sizes.ns=200",
+           "--set", "time.t_end=1e-6", "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    while proc.poll() is None and not list(tmp_path.glob(".r.nc.*.tmp")):
+        time.sleep(0.005)
+    proc.send_signal(signum)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == code and "Traceback" not in err, err[-500:]
+    assert out.read_bytes() == b"old" and sorted(p.name for p in tmp_path.iterdir()) == ["r.nc"]

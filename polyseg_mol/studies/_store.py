@@ -10,13 +10,11 @@ interrupted study leaves only whole points behind.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from .._files import publish
+from .._files import written
 
 
 class PointStore:
@@ -32,24 +30,17 @@ class PointStore:
         import netCDF4
 
         self.directory.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".point-{k:05d}.", suffix=".tmp", dir=self.directory)
-        os.close(fd)
-        try:
-            with netCDF4.Dataset(tmp, "w") as nc:
-                nc.setncattr("key", key)
-                nc.setncattr("status", record["status"])
-                nc.setncattr("message", record["message"])
-                nc.setncattr("stats", json.dumps(record["stats"]))
-                for name, value in record["values"].items():
-                    value = np.asarray(value, dtype=float)
-                    dims = tuple(f"{name}_{d}" for d in range(value.ndim))
-                    for dim, n in zip(dims, value.shape, strict=True):
-                        nc.createDimension(dim, n)
-                    nc.createVariable(name, "f8", dims)[...] = value
-            publish(tmp, self.path(k))
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with written(self.path(k)) as tmp, netCDF4.Dataset(tmp, "w") as nc:
+            nc.setncattr("key", key)
+            nc.setncattr("status", record["status"])
+            nc.setncattr("message", record["message"])
+            nc.setncattr("stats", json.dumps(record["stats"]))
+            for name, value in record["values"].items():
+                value = np.asarray(value, dtype=float)
+                dims = tuple(f"{name}_{d}" for d in range(value.ndim))
+                for dim, n in zip(dims, value.shape, strict=True):
+                    nc.createDimension(dim, n)
+                nc.createVariable(name, "f8", dims)[...] = value
 
     def load(self, k: int, key: str) -> dict | None:
         """The stored record of point ``k`` if it did the work ``key``, else None."""
