@@ -87,12 +87,9 @@ def check_writable(path, option: str) -> Path:
         raise ValueError(f"{option}: directory {str(parent)!r} does not exist")
     if path.exists() and not os.access(path, os.W_OK):
         raise ValueError(f"{option}: {str(path)!r} exists and is read-only")
-    parent = destination(path).parent  # where the temporary file of the write goes
     try:
-        fd, probe = tempfile.mkstemp(prefix=".polyseg-probe-", dir=parent)
+        os.unlink(temporary_beside(path, ".probe"))  # where the write's temporary file will go
     except OSError as exc:
         reason = exc.strerror or str(exc)
-        raise ValueError(f"{option}: cannot write to directory {str(parent)!r} ({reason})") from None
-    os.close(fd)
-    os.unlink(probe)
+        raise ValueError(f"{option}: cannot write to directory {str(destination(path).parent)!r} ({reason})") from None
     return path
