@@ -36,11 +36,12 @@ CLASSES = ("ok", "mass", "partition", "negative", "nan", "solver_error", "error"
 
 
 def extreme_scenes() -> dict:
-    """The built-in extreme set: name -> Scene (16 scenes)."""
+    """The built-in extreme set: name -> Scene (20 scenes)."""
     fig2 = Scene.builtin("paper-fig2").replace(outputs=None, t_end=10.0)
     bi = Scene.builtin("fig4b").replace(outputs=None, t_end=10.0)
     sharp = [{"top": 0.25, "s_range": [0.9, 1.0]}, {"top": 0.5, "s_range": [0.5, 0.6]},
              {"top": 0.75, "s_range": [0.9, 1.0]}, {"top": 1.0, "s_range": [0.5, 0.6]}]
+    spikes = [{"top": (k + 1) / 10, "s_range": [0.5, 0.55] if k % 2 else [0.95, 1.0]} for k in range(10)]
     return {
         "bins D=0": fig2.replace(D=0.0),
         "D=10": fig2.replace(D=10.0, t_end=1.0),
@@ -58,6 +59,10 @@ def extreme_scenes() -> dict:
         "never steady (paper flux)": bi.replace(flux="paper", t_end=30.0),
         "uniform shear bimixture D=0": bi.replace(shear="uniform"),
         "densities, five bins": fig2.replace(ns=5, density=(100.0, 10.0, 1.0, 0.1, 0.01), D=0.0, t_end=2.0),
+        "C=10": fig2.replace(C=10.0, t_end=2.0),
+        "D=1": fig2.replace(D=1.0, t_end=2.0),
+        "sizes 1e-4 and 1": bi.replace(sizes=(1e-4, 1.0), fractions=(0.5, 0.5), t_end=2.0),
+        "spiky layers": fig2.replace(mixture="layered", layers=spikes, D=0.0),
     }
 
 
