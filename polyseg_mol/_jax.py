@@ -91,6 +91,14 @@ def device_parameters(model):
     return model.programs.get("jax-parameters", build)
 
 
+def parameter_shapes(model):
+    """Shapes and dtypes of the model's parameters, for lowering a program ahead of time."""
+    import numpy as np
+
+    jax, jnp = jax_modules()
+    return jax.tree.map(lambda a: jax.ShapeDtypeStruct(np.shape(a), jnp.float64), model.parameters())
+
+
 def compiled(model, kind: str = "rhs"):
     """A jitted function of ``model``'s flat RHS, compiled once per skeleton.
 

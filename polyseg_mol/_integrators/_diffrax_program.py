@@ -17,11 +17,11 @@ import contextlib
 import diffrax
 import jax
 import jax.numpy as jnp
-import numpy as np
 import optimistix as optx
 
 from .. import _host
 from .._diagnostics import steady_criterion
+from .._jax import parameter_shapes
 from ._diffrax_chord import LinearChord, RobustChord
 from ._diffrax_linear import BlockTridiagonal, Dense, SizeTridiagonal
 
@@ -143,7 +143,7 @@ def lowered(model, scheme, n_eval, has_event, has_progress, max_steps, linear_so
         return sol.ts, sol.ys, sol.result, stats
 
     scalar = jax.ShapeDtypeStruct((), jnp.float64)
-    args = (jax.tree.map(lambda a: jax.ShapeDtypeStruct(np.shape(a), jnp.float64), model.parameters()),
+    args = (parameter_shapes(model),
             jax.ShapeDtypeStruct((model.n_unknowns,), jnp.float64),
             jax.ShapeDtypeStruct((n_eval,), jnp.float64), scalar, scalar, scalar, scalar,
             jax.ShapeDtypeStruct((), jnp.int64))

@@ -25,7 +25,7 @@ import math
 import numpy as np
 
 from .._diagnostics import steady_criterion
-from .._jax import device_parameters, jax_modules
+from .._jax import device_parameters, jax_modules, parameter_shapes
 from ._base import define
 from ._tvd import SCHEMES, ExplicitTVD
 
@@ -75,7 +75,7 @@ def _build(model, stages, has_steady):
 
     f64 = jax.ShapeDtypeStruct((), jnp.float64)
     state = jax.ShapeDtypeStruct((model.nz, model.ns), jnp.float64)
-    params = jax.tree.map(lambda a: jax.ShapeDtypeStruct(np.shape(a), jnp.float64), model.parameters())
+    params = parameter_shapes(model)
     return (jax.jit(L).lower(params, state).compile(),
             jax.jit(advance).lower(params, state, state, f64, f64, f64, f64, f64,
                                    jax.ShapeDtypeStruct((), jnp.int64), f64).compile())
