@@ -213,6 +213,11 @@ class Model:
         return self._forced(self._divergence(phi, [f for f, _ in pairs], xp), terms, t), sum(
             (r for _, r in pairs), 0.0)
 
+    def separated_rate(self) -> float:
+        """The explicit step rate of a fully separated state: the sum of the terms'
+        :meth:`~polyseg_mol._terms.Term.separated_rate`, an estimate of the largest rate a run reaches."""
+        return float(sum(term.separated_rate() for term in self.terms))
+
     def tendency(self, phi, xp=np, terms=None, t=None):
         """``dphi/dt`` of shape (nz, ns) at time ``t``: the one right-hand side of eq. 3.2.
 

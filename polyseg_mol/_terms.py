@@ -69,6 +69,11 @@ class Term(abc.ABC):
         """The face flux, shape ``(nz - 1, ns)``."""
         return self.flux_and_rate(phi, xp)[0]
 
+    @abc.abstractmethod
+    def separated_rate(self) -> float:
+        """The largest rate of :meth:`flux_and_rate` over non-negative states whose face
+        means lie within the classes' sizes and densities (reached as a mixture separates)."""
+
     def decoupled_flux(self, phi, at, xp):
         """The flux with the coupling between sizes frozen at the state ``at``.
 
@@ -114,6 +119,9 @@ class Diffusion(Term):
     def flux_and_rate(self, phi, xp):
         dz = self.grid.dz
         return -self.D / dz * (phi[1:] - phi[:-1]), 2.0 * self.D / dz**2
+
+    def separated_rate(self) -> float:
+        return 2.0 * self.D / self.grid.dz**2
 
     def parameters(self) -> dict:
         return {"D": np.float64(self.D)}
@@ -307,6 +315,17 @@ class Segregation(Term):
     def flux(self, phi, xp):
         phi_f, sbar_f, rhobar_f = self.face_state(phi, xp)
         return phi_f * self.velocity(sbar_f, rhobar_f, xp)
+
+    def separated_rate(self) -> float:
+        """``C max sqrt(1 - z) / s_min * max|s / sbar - rho / rhobar| / dz``, the means at their
+        extremes: a trace of the coarsest grains in a layer of the finest (the lightest in the
+        heaviest) moves fastest.  With the ``paper`` flux the means drift with the partition, so
+        the rate can exceed this somewhat."""
+        s = self.sizes.s
+        rho = np.ones(1) if self.rho is None else self.rho
+        rel = max(s.max() / s.min() - rho.min() / rho.max(), rho.max() / rho.min() - s.min() / s.max())
+        shear = 1.0 if self.shear == "uniform" else float(self.depth.max(initial=0.0)) / s.min()
+        return self.C * shear * rel / self.grid.dz
 
     def decoupled_flux(self, phi, at, xp):
         _, sbar_f, rhobar_f = self.face_state(at, xp)

@@ -1,6 +1,8 @@
 """Reliability at the extremes: runs that would grind or stall fail at once, saying why."""
 
+import math
 import os
+import re
 import signal
 import stat
 import subprocess
@@ -11,34 +13,43 @@ import time
 import pytest
 
 import polyseg_mol as pm
-from polyseg_mol._integrators._tvd_jax import CHECK_EVERY
 
-#: discrete sizes 0.01 and 1: valid, and the explicit step at t = 0 is tiny (velocity ~ 1/sbar^2)
+#: discrete sizes 0.01 and 1: valid, and the explicit step shrinks 5000-fold as the mixture separates
 TINY_FINES = pm.Scene(sizes=[0.01, 1.0], mixture="fractions", fractions=(0.5, 0.5), C=1.0, D=0.0, nz=20,
                       t_end=10.0, outputs=[0.0, 10.0])
 
 
+def separated_steps(scene, cfl=0.4):
+    """Steps to t_end at the stable step of a separated mixture, from eq. 3.1: a trace of the coarsest
+    grains in the finest moves at C sqrt(1 - z) / s_min (s_max / s_min - 1), fastest at the first face."""
+    s, dz = sorted(scene.sizes), 1.0 / scene.nz
+    speed = scene.C * math.sqrt(1.0 - dz) / s[0] * (s[-1] / s[0] - 1.0)
+    return scene.t_end * (speed / dz + 2.0 * scene.D / dz**2) / cfl
+
+
 @pytest.mark.parametrize("method", ["tvd", "tvd-ssprk3", "tvd-jax"])
 def test_explicit_scheme_refuses_a_run_its_stable_step_predicts_too_long(method):
-    with pytest.raises(pm.SolverError, match=r"about [0-9.e+]+ steps to reach t_end = 10") as info:
+    with pytest.raises(pm.SolverError, match=r"once the mixture separates: about ([0-9.e+]+) steps to reach "
+                                             r"t_end = 10") as info:
         pm.solve(TINY_FINES, method)
     err = info.value
-    # the step falls from ~1e-3 to ~1e-5 as the first fines collect: caught within the first steps
-    # (the compiled loops check between calls of at most CHECK_EVERY steps)
-    assert 0 < err.stats["steps"] <= (CHECK_EVERY if method.endswith("-jax") else 50)
-    assert "max_steps = 1000000" in err.reason and "implicit method" in err.suggestion
+    assert err.stats["steps"] == 0 and err.t_reached == 0.0  # refused before the first step
+    predicted = float(re.search(r"about ([0-9.e+]+) steps", err.reason).group(1))
+    assert predicted == pytest.approx(separated_steps(TINY_FINES), rel=1e-3)
+    limit = 1_000_000 if method.endswith("-jax") else 100_000
+    assert f"max_steps = {limit}" in err.reason and "implicit method" in err.suggestion
 
 
-def test_the_prediction_follows_max_steps_as_the_step_shrinks():
-    scene = TINY_FINES.replace(t_end=0.05, outputs=[0.0, 0.05])
-    free = pm.solve(scene, "tvd", max_steps=10**7)
-    needed = free.stats["steps"]
-    first = pm.solve(scene.replace(t_end=1e-3, outputs=[0.0, 1e-3]), "tvd").stats["steps"]
-    assert needed > 1000 * first  # the step shrinks by orders of magnitude during the run
-    assert pm.solve(scene, "tvd", max_steps=needed).stats["steps"] == needed  # the estimate never overshoots
-    with pytest.raises(pm.SolverError, match="steps to reach t_end = 0.05") as info:
-        pm.solve(scene, "tvd", max_steps=needed // 2)
-    assert 0 < info.value.stats["steps"] < needed // 2  # caught as the step shrank, before the budget ran out
+def test_the_prediction_counts_the_step_of_the_separated_mixture():
+    """fig4a separates almost fully: its steps come within a few per cent of the separated estimate
+    (the current step at t = 0 alone predicts 4.5 times fewer); a budget below it is refused at t = 0."""
+    scene = pm.Scene.builtin("fig4a")
+    predicted = separated_steps(scene)
+    steps = pm.solve(scene, "tvd").stats["steps"]
+    assert 0.95 * predicted <= steps <= 1.01 * predicted  # 2942 against 2920: the last steps land on outputs
+    with pytest.raises(pm.SolverError, match="steps to reach t_end = 30") as info:
+        pm.solve(scene, "tvd", max_steps=int(0.9 * steps))
+    assert info.value.stats["steps"] == 0
 
 
 def test_a_stalled_adaptive_method_fails_saying_it_stagnated():

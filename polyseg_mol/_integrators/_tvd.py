@@ -8,11 +8,15 @@ recomputed every step from the model's terms (:meth:`Model.tendency_and_rate`)
 
     dt = cfl / (max|v| / dz + 2 D / dz^2)
 
-and shortened to land exactly on every output time.  The stable step also
-predicts the cost of the run: at the start and after every step, the steps
-taken plus ``(t_end - t) / dt`` must stay within ``max_steps``, so a scene
-that would take hours fails at once with the estimate (a steady-state stop
-may end a run sooner than ``t_end``; the estimate does not count on it).  The steady-state
+and shortened to land exactly on every output time.  The step also predicts
+the cost of the run: at the start and after every step, the steps taken plus
+``(t_end - t) / dt`` must stay within ``max_steps``, with ``dt`` the smaller of
+the current stable step and that of a separated mixture
+(:meth:`Model.separated_rate`: as the grains sort, a trace of coarse grains
+in a layer of fines moves at ``C sqrt(1 - z) / s_min (s_max / s_min - 1)``,
+so a size ratio of 100 shrinks the step 5000-fold).  A scene that would take
+hours fails at once with the estimate (a steady-state stop may end a run
+sooner than ``t_end``; the estimate does not count on it).  The steady-state
 crossing is located linearly in the criterion within the last step, and the
 state there linearly between the step's end points.
 """
@@ -35,8 +39,8 @@ EULER = ((),)
 SSPRK2 = ((), (0.5, 0.5, 1.0))
 SSPRK3 = ((), (0.75, 0.25, 1.0), (1.0 / 3.0, 2.0 / 3.0, 0.5))
 
-TVD_OPTIONS = (Real("cfl", 0.4, "fraction of the stable explicit step", low=0.0, high=1.0, closed_high=True),
-               max_steps(1_000_000))
+CFL = Real("cfl", 0.4, "fraction of the stable explicit step", low=0.0, high=1.0, closed_high=True)
+TVD_OPTIONS = (CFL, max_steps(100_000))
 
 
 class ExplicitTVD(Integrator):
@@ -48,7 +52,7 @@ class ExplicitTVD(Integrator):
         Fraction of the stable step, in (0, 1]; default 0.4.
     max_steps : int
         Steps allowed over the whole run, taken or predicted from the
-        current stable step; default 1 000 000.
+        stable step; default 100 000 (a few minutes of numpy steps).
     """
 
     stages: ClassVar[tuple]
@@ -67,14 +71,17 @@ class ExplicitTVD(Integrator):
         """Fail when the steps taken (and ``steps_now`` not yet counted) plus those the
         current stable step needs to reach ``t_end`` exceed ``max_steps``."""
         rate, cfl, limit = float(self.rate), self.settings["cfl"], self.settings["max_steps"]
-        if not (rate > 0 and math.isfinite(rate)):
+        separated = self.model.separated_rate()
+        worst = max(rate, separated)
+        if not (worst > 0 and math.isfinite(worst)):
             return
         taken = self.run.stats["steps"] + steps_now
-        predicted = taken + (self.t_end - self.t) * rate / cfl
+        predicted = taken + (self.t_end - self.t) * worst / cfl
         if predicted > limit:
+            later = f", {cfl / separated:.3g} once the mixture separates" if separated > rate else ""
             raise StepFailure(
-                f"the stable step is {cfl / rate:.3g} at t = {self.t:.4g}: about {predicted:.3g} steps to "
-                f"reach t_end = {self.t_end:g}, more than max_steps = {limit}",
+                f"the stable step is {cfl / rate:.3g} at t = {self.t:.4g}{later}: about {predicted:.3g} steps "
+                f"to reach t_end = {self.t_end:g}, more than max_steps = {limit}",
                 "use an implicit method (cvode-gmres or cvode), a coarser grid, or raise max_steps",
                 t=self.t, steps=steps_now)
 

@@ -27,7 +27,8 @@ import numpy as np
 from .._diagnostics import steady_criterion
 from .._jax import device_parameters, jax_modules, parameter_shapes
 from ._base import define
-from ._tvd import SCHEMES, ExplicitTVD
+from ._options import max_steps
+from ._tvd import CFL, SCHEMES, ExplicitTVD
 
 PROGRESS_EVERY = 200  # steps between progress reports
 CHECK_EVERY = 20_000  # steps between checks of the predicted cost
@@ -84,9 +85,11 @@ def _build(model, stages, has_steady):
 class CompiledTVD(ExplicitTVD):
     """The TVD schemes with the steps between outputs compiled by JAX.
 
-    Options as for the numpy schemes.
+    Options as for the numpy schemes, with ``max_steps`` 1 000 000 by default
+    (compiled steps are some twenty times cheaper).
     """
 
+    options = (CFL, max_steps(1_000_000))
     backend = "jax"
     takes_forcing = False
 
