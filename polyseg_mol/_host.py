@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import itertools
+import math
 import threading
 
 _lock = threading.Lock()
@@ -52,4 +53,4 @@ def progress(token, t):
     """Call the progress callback of the token's run with time ``t``."""
     run = _run(token)
     if run is not None and run.progress is not None:
-        run.progress(float(t))
+        run.progress(float(t), math.nan)

@@ -9,6 +9,7 @@ output at all.  :func:`point_counter` is the studies' bar over points (tqdm).
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 
@@ -60,13 +61,16 @@ class ProgressBar:
         self._last = -float("inf")
         self._drawn = False
 
-    def __call__(self, t: float) -> None:
-        """Report that the run has reached time ``t``.
+    def __call__(self, t: float, dt: float = math.nan) -> None:
+        """Report that the run has reached time ``t`` with a last step of ``dt``.
 
         Parameters
         ----------
         t : float
             Current time of the integrator.
+        dt : float, optional
+            Size of the last step; when given, the line shows it and the steps
+            that remain at that size.
         """
         if not self.active:
             return
@@ -77,13 +81,16 @@ class ProgressBar:
         frac = min(max(float(t) / self.t_end, 0.0), 1.0) if self.t_end > 0 else 1.0
         filled = int(round(frac * self.width))
         bar = "#" * filled + "-" * (self.width - filled)
-        self._write(f"\r[{bar}] {100 * frac:5.1f}%  t = {float(t):.4g} / {self.t_end:.4g}")
+        line = f"\r[{bar}] {100 * frac:5.1f}%  t = {float(t):.4g} / {self.t_end:.4g}"
+        if dt > 0:
+            line += f"  dt = {dt:.2e}, ~{max(self.t_end - t, 0.0) / dt:.2g} steps to go"
+        self._write(line)
         self._drawn = True
 
     def close(self) -> None:
         """Erase the bar's line, if one was drawn."""
         if self._drawn:
-            self._write("\r" + " " * (self.width + 40) + "\r")
+            self._write("\r" + " " * (self.width + 80) + "\r")
             self._drawn = False
 
     def _write(self, text: str) -> None:

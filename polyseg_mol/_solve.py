@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import math
 
 import numpy as np
@@ -40,6 +41,19 @@ def _output_times(scene, t_eval) -> np.ndarray:
     return t
 
 
+def _two_argument(progress):
+    """``progress`` as a callable of ``(t, dt)``."""
+    if not callable(progress):
+        raise ValueError(f"progress: must be callable as progress(t) or progress(t, dt), got {progress!r}")
+    try:
+        inspect.signature(progress).bind(0.0, 0.0)
+        return progress
+    except TypeError:
+        return lambda t, dt: progress(t)
+    except ValueError:  # no signature to inspect (some builtins): the documented one-argument form
+        return lambda t, dt: progress(t)
+
+
 def solve(scene, method: str = "tvd", t_eval=None, rtol=None, atol=None, *,
           steady_tol=None, progress=None, **options) -> Result:
     """Solve a scene's segregation problem.
@@ -62,7 +76,9 @@ def solve(scene, method: str = "tvd", t_eval=None, rtol=None, atol=None, *,
         Stop as soon as ``int int |dphi/dt| dz ds <= steady_tol`` (paper
         section 4.3); the crossing time is ``Result.t_steady``.
     progress : callable, optional
-        Called as ``progress(t)`` during the run (this run's only).
+        Called during the run (this run's only) as ``progress(t)``, or as
+        ``progress(t, dt)`` when it takes two arguments: ``dt`` is the last
+        step's size (nan where a compiled diffrax solve reports only ``t``).
     **options
         Method options (e.g. ``cfl`` for TVD); ``polyseg methods`` and
         docs/integrators.md list them.
@@ -91,8 +107,8 @@ def solve(scene, method: str = "tvd", t_eval=None, rtol=None, atol=None, *,
         steady_tol = _check_positive("steady_tol", steady_tol)
         if scene.manufactured is not None:
             raise ValueError("steady_tol: a manufactured scene is driven by its source and has no steady state")
-    if progress is not None and not callable(progress):
-        raise ValueError(f"progress: must be callable as progress(t), got {progress!r}")
+    if progress is not None:
+        progress = _two_argument(progress)
     model, phi0 = model_and_initial_state(scene)
     integrator = cls(model, **options)
     t_end = scene.t_end if steady_tol is not None else float(t_eval[-1])

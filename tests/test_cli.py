@@ -318,6 +318,9 @@ def test_progress_bar_draws_on_tty_and_clears():
         bar(5.0)
         assert "50.0%" in stream.getvalue()
     assert stream.getvalue().endswith("\r")
+    with ProgressBar(10.0, stream, delay=0, interval=0) as bar:
+        bar(5.0, 1e-3)
+        assert "dt = 1.00e-03, ~5e+03 steps to go" in stream.getvalue()
     quiet = _TTY()
     with ProgressBar(10.0, quiet, enabled=False, delay=0, interval=0) as bar:
         bar(5.0)

@@ -111,6 +111,17 @@ def test_progress_must_be_callable():
         pm.solve(pm.Scene(**SMALL), progress="yes")
 
 
+def test_progress_takes_the_step_size_when_it_takes_two_arguments():
+    scene = pm.Scene(**SMALL)
+    calls = []
+    pm.solve(scene, "tvd", progress=lambda t, dt: calls.append((t, dt)))
+    t, dt = np.array(calls).T
+    assert np.all(dt > 0) and np.allclose(np.diff(t), dt[1:])  # each call's dt is the step just taken
+    one = []
+    pm.solve(scene, "tvd", progress=lambda t: one.append(t))
+    assert one == list(t)
+
+
 class _CountingBDF(ScipyBDF):
     """scipy-bdf with every RHS call counted independently of the loop (not registered: no name)."""
 

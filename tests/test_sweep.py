@@ -1,6 +1,7 @@
 """The sweep engine: points, executors (in-process, worker processes, dask), containment, store and resume."""
 
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -79,9 +80,13 @@ def test_worker_processes_agree_contain_a_crash_and_time_out(in_process):
     crashed = pm.sweep(BI, {"grid.nz": [8, 10]}, outputs={"x": crash}, workers=2)
     assert crashed.status.values.tolist() == ["crashed", "crashed"]
     assert "exit status 7" in str(crashed.message.values[0])
-    mixed = pm.sweep(BI.replace(t_end=40.0), {"grid.nz": [8, 600]}, outputs=["t_final"], workers=2, timeout=2.0)
+    mixed = pm.sweep(BI.replace(t_end=40.0), {"grid.nz": [8, 600]}, outputs=["t_final"], workers=2, timeout=3.0,
+                     max_steps=10**8)
     assert mixed.status.values.tolist() == ["ok", "timeout"]
     assert mixed.t_final.values[0] == 40.0 and np.isnan(mixed.t_final.values[1])
+    # the worker reported its progress: the timeout says how far the run got and what it would need
+    assert re.fullmatch(r"stopped after 3 s \(timeout\) at t = [0-9.e-]+ of t_end = 40; at its pace over the last "
+                        r"\d+ s, about [0-9.e+]+ s more", str(mixed.message.values[1]))
 
 
 def test_points_of_one_shape_share_the_compiled_program_in_a_worker():

@@ -76,7 +76,7 @@ class RawSolution:
 
 class Run:
     """The per-run state an integrator sees: statistics, the counted RHS, compile timing,
-    and the run's progress callback."""
+    and the run's progress callback, ``progress(t, dt)``."""
 
     def __init__(self, stepper, progress):
         self.stats = empty_stats()
@@ -219,7 +219,7 @@ def integrate(stepper, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -
                 ti = targets.popleft()
                 record(ti, stepper.state_at(ti))
             if progress is not None:
-                progress(stepper.t if t_steady is None else t_steady)
+                progress(stepper.t if t_steady is None else t_steady, stepper.t - stepper.t_old)
         if t_steady is not None:
             record(t_steady, stepper.state_at(t_steady) if t_steady > 0 else y0)
     except StepFailure as failure:

@@ -5,8 +5,10 @@ finishes (``k`` its position in the list, ``record`` what
 :func:`._worker.run_point` returns).  Worker processes contain what a point
 does to its process: a point that kills it (a C library calling ``exit``,
 e.g. SuperLU_MT on an allocation failure) is recorded as ``crashed`` with
-the exit status, one that runs past ``timeout`` seconds as ``timeout``, and
-the worker is replaced; the other points go on.  A worker keeps its imports
+the exit status, one that runs past ``timeout`` seconds as ``timeout`` (with
+the time it reached and, at its pace over its last ten seconds, the time it
+needed: a worker under a timeout reports its point's progress once a
+second), and the worker is replaced; the other points go on.  A worker keeps its imports
 and compiled programs from point to point.
 """
 
@@ -22,6 +24,7 @@ from multiprocessing.connection import wait
 from ._worker import failed, run_point
 
 POLL = 0.1  # seconds between checks of running points
+REPORTS_KEPT = 11  # progress reports of a running point kept to judge its pace (about 10 s)
 
 
 class InProcess:
@@ -38,34 +41,56 @@ class InProcess:
             done(k, run_point(point, quantities))
 
 
-def _serve(conn, quantities):
-    """A worker process: say it is ready (imports done), then run points from ``conn`` until None."""
+def _serve(conn, quantities, reports):
+    """A worker process: say it is ready (imports done), then run points from ``conn`` until None;
+    with ``reports``, send ``("progress", t, t_end)`` about once a second while a point runs."""
     import polyseg_mol  # noqa: F401 -- before "ready", so that a point's time is its own
 
+    report = (lambda t, t_end: conn.send(("progress", float(t), float(t_end)))) if reports else None
     try:
         conn.send("ready")
         while True:
             point = conn.recv()
             if point is None:
                 return
-            conn.send(run_point(point, quantities))
+            conn.send(run_point(point, quantities, report))
     except (EOFError, BrokenPipeError, ConnectionResetError):  # the sweep's process is gone
         return
 
 
+def timeout_message(timeout, reports) -> str:
+    """Why a point was stopped, with the time it reached and, at its recent pace, the time it needed.
+
+    ``reports`` are ``(seconds, t, t_end)`` of the point's progress, oldest first.
+    """
+    message = f"stopped after {timeout:g} s (timeout)"
+    if not reports:
+        return message
+    (e0, t0, _), (e1, t1, t_end) = reports[0], reports[-1]
+    message += f" at t = {t1:.4g} of t_end = {t_end:g}"
+    pace = (t1 - t0) / (e1 - e0) if e1 > e0 else math.nan
+    if pace > 0:
+        return message + f"; at its pace over the last {e1 - e0:.0f} s, about {(t_end - t1) / pace:.2g} s more"
+    if e1 > e0:
+        return message + f"; no progress over the last {e1 - e0:.0f} s"
+    return message
+
+
 class _Worker:
-    def __init__(self, context, quantities):
+    def __init__(self, context, quantities, reports):
         self.conn, child = context.Pipe()
-        self.process = context.Process(target=_serve, args=(child, quantities), daemon=True)
+        self.process = context.Process(target=_serve, args=(child, quantities, reports), daemon=True)
         self.process.start()
         child.close()
         self.task = None
         self.started = 0.0
         self.ready = False
+        self.reports = deque(maxlen=REPORTS_KEPT)
 
     def give(self, k, point):
         self.conn.send(point)
         self.task, self.started = k, time.perf_counter()
+        self.reports.clear()
 
     def stop(self, kill=False):
         if kill:
@@ -95,7 +120,8 @@ class Processes:
     def run(self, points, quantities, done):
         context = multiprocessing.get_context("spawn")
         pending = deque(enumerate(points))
-        pool = [_Worker(context, quantities) for _ in range(min(self.workers, len(points)))]
+        reports = math.isfinite(self.timeout)
+        pool = [_Worker(context, quantities, reports) for _ in range(min(self.workers, len(points)))]
         try:
             while pending or any(w.task is not None for w in pool):
                 for w in pool:
@@ -114,7 +140,7 @@ class Processes:
                     k, w.task = w.task, None
                     if record["status"] in ("crashed", "timeout") or self.fresh:
                         w.stop(kill=record["status"] in ("crashed", "timeout"))
-                        pool[i] = _Worker(context, quantities)
+                        pool[i] = _Worker(context, quantities, reports)
                     done(k, record)
         finally:
             for w in pool:
@@ -139,7 +165,11 @@ class Processes:
         elapsed = time.perf_counter() - w.started
         if w.conn in ready:
             try:
-                return w.conn.recv()
+                message = w.conn.recv()
+                if not (isinstance(message, tuple) and message[0] == "progress"):
+                    return message
+                w.reports.append((elapsed, *message[1:]))
+                ready = ()
             except (EOFError, OSError):
                 pass
         if w.conn in ready or w.process.sentinel in ready:
@@ -148,7 +178,7 @@ class Processes:
             return failed("crashed", f"the worker process died with exit status {code} during this point",
                           elapsed)
         if elapsed > self.timeout:
-            return failed("timeout", f"stopped after {self.timeout:g} s (timeout)", elapsed)
+            return failed("timeout", timeout_message(self.timeout, w.reports), elapsed)
         return None
 
 

@@ -16,6 +16,7 @@ import tomllib
 import numpy as np
 
 STATUSES = ("ok", "solver_error", "error", "timeout", "crashed")
+REPORT_EVERY = 1.0  # seconds between progress reports of a point under a timeout
 
 #: scalar quantities of a Result, by name
 SCALARS = {
@@ -85,8 +86,21 @@ def failed(status: str, message: str, wall_time: float = math.nan) -> dict:
     return {"status": status, "message": message, "stats": {"wall_time": wall_time}, "values": {}}
 
 
-def run_point(point, quantities: dict) -> dict:
-    """Solve ``point`` and return ``{"status", "message", "stats", "values"}``."""
+def _every_second(report, t_end):
+    """A ``progress(t)`` that passes ``(t, t_end)`` to ``report`` at most once a second."""
+    last = [-math.inf]
+
+    def progress(t):
+        now = time.perf_counter()
+        if now - last[0] >= REPORT_EVERY:
+            last[0] = now
+            report(t, t_end)
+    return progress
+
+
+def run_point(point, quantities: dict, report=None) -> dict:
+    """Solve ``point`` and return ``{"status", "message", "stats", "values"}``; ``report(t, t_end)``,
+    if given, hears of the run's progress about once a second."""
     from .. import SolverError, solve
     from .._scene import Scene
 
@@ -94,6 +108,8 @@ def run_point(point, quantities: dict) -> dict:
     try:
         scene = Scene.from_dict(tomllib.loads(point.scene_toml))
         settings = point.settings
+        if report is not None:
+            settings["progress"] = _every_second(report, scene.t_end)
         wants_time = "segregation_time" in quantities.values()
         if wants_time:
             settings.setdefault("steady_tol", STEADY_TOL)
