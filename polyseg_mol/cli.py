@@ -247,8 +247,8 @@ def _cmd_run(args) -> int:
 
     with ProgressBar(scene.t_end, enabled=not args.quiet) as bar:
         # no callback when nothing is drawn: a compiled program with one is neither faster nor cached
-        result = solve(scene, method=args.method, rtol=args.rtol, atol=args.atol,
-                       progress=bar if bar.active else None, **options)
+        result = _interruptible(lambda: solve(scene, method=args.method, rtol=args.rtol, atol=args.atol,
+                                              progress=bar if bar.active else None, **options))
 
     written = []
     try:
@@ -356,6 +356,29 @@ def main(argv=None) -> int:
         return _fail("terminated (SIGTERM); nothing was written", EXIT_TERMINATED)
     finally:
         _on_sigterm(previous)
+
+
+def _interruptible(work):
+    """``work()`` in a daemon thread while this one waits, so that Ctrl-C and SIGTERM are handled
+    within a fraction of a second even inside a compiled program (where the main thread would not
+    run a signal handler until the program returns); the process then exits, the thread with it."""
+    import threading
+
+    box = {}
+
+    def target():
+        try:
+            box["value"] = work()
+        except BaseException as exc:  # noqa: BLE001 -- re-raised in the caller's thread
+            box["error"] = exc
+
+    thread = threading.Thread(target=target, name="polyseg-solve", daemon=True)
+    thread.start()
+    while thread.is_alive():
+        thread.join(0.1)
+    if "error" in box:
+        raise box["error"]
+    return box["value"]
 
 
 class _Terminated(BaseException):

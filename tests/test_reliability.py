@@ -176,6 +176,21 @@ def test_a_signal_during_a_run_ends_the_cli_with_a_message_and_the_old_file_unto
     assert out.read_bytes() == b"old" and sorted(p.name for p in tmp_path.iterdir()) == ["r.nc"]
 
 
+def test_ctrl_c_inside_a_compiled_diffrax_program_ends_the_cli_at_once(tmp_path):
+    """Compiling and running the diffrax program are each one long XLA call, in which the main thread
+    runs no signal handler: the CLI solves in a thread and waits in the main one."""
+    out = tmp_path / "r.nc"
+    cmd = [sys.executable, "-m", "polyseg_mol", "run", "paper-fig2", "--method", "diffrax-tsit5", "--no-cache",
+           "--set", "grid.nz=300", "--out", str(out)]  # well over a minute, most of it in XLA
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(15.0)
+    assert proc.poll() is None
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=30)  # measured: 0.4 to 0.6 s after the signal (before: still running at 40 s)
+    assert proc.returncode == 130 and "polyseg: error: interrupted" in err and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.parametrize("signum, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_a_signal_during_the_write_leaves_the_old_file_and_no_temporary_file(tmp_path, signum, code):
     """phi of 2000 x 200 cells at 51 outputs (163 MB): the signal lands while the file is written."""
