@@ -113,7 +113,7 @@ class Flag(Option):
         return "True or False"
 
 
-def tolerances(rtol=1e-6, atol=1e-9) -> tuple[Option, Option]:
+def tolerances(rtol=1e-6, atol=1e-12) -> tuple[Option, Option]:
     """The ``rtol`` and ``atol`` options of an adaptive method."""
     return (Real("rtol", rtol, "relative tolerance", low=0.0, high=1.0),
             Real("atol", atol, "absolute tolerance", low=0.0, high=1.0))

@@ -29,7 +29,7 @@ from ._executors import executor as make_executor
 from ._points import Point
 from ._worker import check_quantities
 
-THRESHOLDS = {"mass": 1e-8, "partition": 1e-6, "negative": 1e-8}
+THRESHOLDS = {"mass": 1e-8, "partition": 1e-6, "negative": 1e-10}
 DEFAULT_METHODS = ("tvd", "tvd-ssprk3", "cvode", "cvode-sparse", "cvode-gmres", "ida", "scipy-bdf",
                    "diffrax-kvaerno5")
 CLASSES = ("ok", "mass", "partition", "negative", "nan", "solver_error", "error", "timeout", "crashed")
