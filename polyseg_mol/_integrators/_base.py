@@ -133,6 +133,10 @@ class Integrator(abc.ABC):
     def state_at(self, t) -> np.ndarray:
         """The flat state at ``t`` in ``[self.t_old, self.t]`` or at an output time landed on."""
 
+    def last_step(self) -> float | None:
+        """The size of the last internal step, or None where it is not known."""
+        return self.t - self.t_old if self.t > self.t_old else None
+
     def rhs(self, y, t=None) -> np.ndarray:
         """The flat RHS at time ``t`` as numpy (counted by the loop)."""
         return self.model.flat_tendency(y, t)

@@ -121,11 +121,14 @@ class DiffraxIntegrator(Integrator):
         result_code = self._program_module.diffrax.RESULTS
         self.event = bool(result == result_code.event_occurred)
         if not (self.event or bool(result == result_code.successful)):
-            reason, suggestion = self._program_module.suggestion(result)
-            raise StepFailure(reason, suggestion, t=self.t, steps=accepted)
+            reason, suggestion, kind = self._program_module.suggestion(result)
+            raise StepFailure(reason, suggestion, t=self.t, steps=accepted, kind=kind)
         self.y = ys[k - 1]
         self._saved = dict(zip(ts[: k - 1].tolist(), ys[: k - 1], strict=True))  # padding collapses
         return accepted
+
+    def last_step(self):
+        return None  # one compiled call covers many steps
 
     def _count(self, attempted):
         stats = self.run.stats

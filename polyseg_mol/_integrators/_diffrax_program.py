@@ -185,11 +185,11 @@ def _checks_without_callbacks():
 
 
 def suggestion(result):
-    """``(reason, suggestion)`` for a failed diffrax result code."""
+    """``(reason, suggestion, kind)`` for a failed diffrax result code (kind: see :mod:`._causes`)."""
     R = diffrax.RESULTS
     if result == R.max_steps_reached:
-        return "too many steps", "raise max_steps, or use an implicit method (diffrax-kvaerno5)"
+        return "too many steps", "raise max_steps, or use an implicit method (diffrax-kvaerno5)", "steps"
     if result == R.dt_min_reached:
         return ("the step size underflowed (Newton iterations kept failing or the state "
-                "became NaN)", "use a smooth limiter (vanalbada), loosen rtol/atol, or try cvode")
-    return R[result], "loosen rtol/atol or use a smooth limiter (vanalbada)"
+                "became NaN)", "use a smooth limiter (vanalbada), loosen rtol/atol, or try cvode", "convergence")
+    return R[result], "loosen rtol/atol or use a smooth limiter (vanalbada)", None

@@ -35,12 +35,14 @@ import numpy as np
 
 from .._errors import SolverError
 from .._jax import CACHE_EVENTS
+from ._causes import likely_cause
 
 STAT_KEYS = ("steps", "rejected_steps", "rhs_evals", "jac_evals", "linear_solves",
              "wall_time", "compile_time", "cache_hits", "cache_misses", "min_phi")
 
-NONFINITE = ("the state became NaN or infinite",
-             "lower cfl or loosen rtol/atol, use a smooth limiter (vanalbada), or check the scene")
+NONFINITE = dict(reason="the state became NaN or infinite",
+                 suggestion="lower cfl or loosen rtol/atol, use a smooth limiter (vanalbada), or check the scene",
+                 kind="nonfinite")
 
 STALL_WINDOW = 100  # steps of an adaptive method over which its progress is judged
 STALL_REL = 1e-6  # mean step, relative to t, below which a method that cannot finish has stagnated
@@ -53,9 +55,9 @@ def empty_stats() -> dict:
 class StepFailure(Exception):
     """Raised by an integrator's ``advance``: why it stopped, and what to try."""
 
-    def __init__(self, reason, suggestion, t=None, steps=0):
+    def __init__(self, reason, suggestion, t=None, steps=0, kind=None):
         super().__init__(reason)
-        self.reason, self.suggestion, self.t, self.steps = reason, suggestion, t, steps
+        self.reason, self.suggestion, self.t, self.steps, self.kind = reason, suggestion, t, steps, kind
 
 
 @dataclass
@@ -165,7 +167,7 @@ def _check_progress(recent, t_end, budget) -> None:
         f"stagnated: the last {STALL_WINDOW} steps advanced t by {t - recent[0]:.3g} (mean step {mean:.3g} "
         f"at t = {t:.6g}); at that pace t_end = {t_end:g} is out of reach of max_steps",
         "loosen rtol/atol, use a smooth limiter (vanalbada), or another method (cvode-gmres, cvode, "
-        "or an explicit tvd scheme for a non-stiff scene)")
+        "or an explicit tvd scheme for a non-stiff scene)", kind="stagnation")
 
 
 def integrate(stepper, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -> RawSolution:
@@ -183,7 +185,7 @@ def integrate(stepper, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -
     def record(t, y):
         y = np.array(y, dtype=float)
         if not np.all(np.isfinite(y)):
-            raise StepFailure(*NONFINITE, t=t)
+            raise StepFailure(**NONFINITE, t=t)
         stats["min_phi"] = min(stats["min_phi"], float(np.min(y)))
         out_t.append(float(t))
         out_y.append(y)
@@ -201,11 +203,11 @@ def integrate(stepper, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -
             record(targets.popleft(), y0)
         while t_steady is None and stepper.t < t_end:
             if stats["steps"] >= max_steps:
-                raise StepFailure("too many steps", "raise max_steps, or use an implicit method")
+                raise StepFailure("too many steps", "raise max_steps, or use an implicit method", kind="steps")
             t_next = targets[0] if targets else t_end
             stats["steps"] += stepper.advance(min(t_next, t_end), max_steps - stats["steps"])
             if not np.all(np.isfinite(stepper.y)):
-                raise StepFailure(*NONFINITE)
+                raise StepFailure(**NONFINITE)
             stats["min_phi"] = min(stats["min_phi"], float(np.min(stepper.y)))
             if stepper.adaptive:
                 recent.append(stepper.t)
@@ -226,7 +228,10 @@ def integrate(stepper, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -
         stats["steps"] += failure.steps
         run.finish(start)
         t_fail = stepper.t if failure.t is None else failure.t
-        raise SolverError(stepper.name, float(t_fail), stats, failure.reason, failure.suggestion) from None
+        cause = likely_cause(failure.kind, stepper) if failure.kind else None
+        step = stepper.last_step() if stats["steps"] else None
+        raise SolverError(stepper.name, float(t_fail), stats, failure.reason, failure.suggestion,
+                          cause=cause, step=step) from None
     run.finish(start)
     return RawSolution(t=np.asarray(out_t, dtype=float), y=np.asarray(out_y).reshape(len(out_t), y0.size),
                        stats=stats, t_steady=t_steady, compile_times=run.compile_times,

@@ -67,7 +67,7 @@ class ScipyIntegrator(Integrator):
         stats["linear_solves"] = getattr(self.solver, "nlu", None)
         if self.solver.status == "failed":
             raise StepFailure(message, "loosen rtol/atol or use a smooth limiter (vanalbada)",
-                              t=float(self.solver.t))
+                              t=float(self.solver.t), kind="error_test")
         self.t_old, self.t, self.y = float(self.solver.t_old), float(self.solver.t), self.solver.y
         self._dense = None
         return 1

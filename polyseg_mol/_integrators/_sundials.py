@@ -15,6 +15,7 @@ import numpy as np
 from ._base import Integrator
 from ._loop import StepFailure
 
+KINDS = {-1: "steps", -3: "error_test", -4: "convergence"}  # SUNDIALS flag -> failure kind
 SUGGESTIONS = {
     -1: "raise max_steps, or use an implicit method with an exact Jacobian",
     -2: "loosen rtol/atol",
@@ -73,7 +74,7 @@ class SundialsIntegrator(Integrator):
             hint = SUGGESTIONS.get(res.status, "loosen rtol/atol")
             if res.status == -4 and self.exact_jacobian:
                 hint = "use a smooth limiter (vanalbada), or cvode-gmres"
-            raise StepFailure(res.message, hint)
+            raise StepFailure(res.message, hint, kind=KINDS.get(res.status))
         t_new = float(res.t)
         steps = int(t_new > self.t)
         self.t_old, self.t = self.t, t_new

@@ -83,7 +83,7 @@ class ExplicitTVD(Integrator):
                 f"the stable step is {cfl / rate:.3g} at t = {self.t:.4g}{later}: about {predicted:.3g} steps "
                 f"to reach t_end = {self.t_end:g}, more than max_steps = {limit}",
                 "use an implicit method (cvode-gmres or cvode), a coarser grid, or raise max_steps",
-                t=self.t, steps=steps_now)
+                t=self.t, steps=steps_now, kind="explicit_cost")
 
     def _tendency(self, u, t):
         self.run.stats["rhs_evals"] += 1
