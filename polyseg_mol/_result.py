@@ -105,6 +105,22 @@ class Result:
         return np.max(np.abs(self.model.partition(self.phi) - 1.0), axis=-1)
 
     @property
+    def invariants(self) -> dict:
+        """The run's worst invariant errors, as floats.
+
+        ``mass_error`` and ``partition_error`` (the largest over the outputs),
+        ``min_phi`` (the smallest phi at any step's end or output) and
+        ``min_phi_relative`` (that over the largest phi at t = 0: below zero
+        where the method lost positivity).  docs/integrators.md gives the
+        bound each method family keeps.
+        """
+        min_phi = self.stats.get("min_phi")
+        min_phi = float(np.min(self.phi)) if min_phi is None else float(min_phi)
+        return {"mass_error": float(np.max(self.mass_error)),
+                "partition_error": float(np.max(self.partition_error)),
+                "min_phi": min_phi, "min_phi_relative": min_phi / float(np.max(self.phi[0]))}
+
+    @property
     def steady_criterion(self) -> np.ndarray:
         """``int int |dphi/dt| dz ds`` at each output time, from the RHS, shape (nt,)."""
         rates = np.stack([self.model.tendency(p, np, t=t) for p, t in zip(self.phi, self.t, strict=True)])

@@ -193,6 +193,7 @@ def _summary(result) -> str:
     cells = {"base": 0, "middle": nz // 2, "top": nz - 1}
     st = result.stats
     chosen = "backend" in _integrators.get_integrator(result.method).defaults()  # the method can use either
+    worst = result.invariants
 
     def stat(key, fmt="{}"):
         value = st.get(key)
@@ -204,9 +205,10 @@ def _summary(result) -> str:
         f"grid             nz x ns = {nz} x {len(result.s)}",
         f"final sbar       (t = {result.t[-1]:g}) "
         + ", ".join(f"{k} {sbar[i]:.4f} (z = {z[i]:.3g})" for k, i in cells.items()),
-        f"mass error       max over t {result.mass_error.max():.3g}",
-        f"partition error  max over t {result.partition_error.max():.3g}",
-        f"smallest phi     {stat('min_phi', '{:.3g}')} (at the steps' ends and outputs)",
+        f"mass error       max over t {worst['mass_error']:.3g}",
+        f"partition error  max over t {worst['partition_error']:.3g}",
+        f"smallest phi     {worst['min_phi']:.3g} ({worst['min_phi_relative']:.3g} of the largest at t = 0; "
+        "at the steps' ends and outputs)",
         f"steps            {stat('steps')} (rejected {stat('rejected_steps')})",
         f"RHS evaluations  {stat('rhs_evals')}",
         f"wall time        {stat('wall_time', '{:.3g}')} s",

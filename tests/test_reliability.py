@@ -38,6 +38,7 @@ def test_explicit_scheme_refuses_a_run_its_stable_step_predicts_too_long(method)
     assert predicted == pytest.approx(separated_steps(TINY_FINES), rel=1e-3)
     limit = 1_000_000 if method.endswith("-jax") else 100_000
     assert f"max_steps = {limit}" in err.reason and "implicit method" in err.suggestion
+    assert err.step is None and err.cause.startswith("the explicit step is bounded by the fastest segregation")
 
 
 def test_the_prediction_counts_the_step_of_the_separated_mixture():
@@ -59,8 +60,27 @@ def test_a_stalled_adaptive_method_fails_saying_it_stagnated():
     scene = extreme_scenes()["densities, five bins"]
     with pytest.raises(pm.SolverError, match="stagnated: the last 100 steps advanced t by") as info:
         pm.solve(scene, "ida")
-    assert info.value.t_reached < scene.t_end
-    assert info.value.stats["steps"] < 10_000  # long before max_steps = 10^6
+    err = info.value
+    assert err.t_reached < scene.t_end
+    assert err.stats["steps"] < 10_000  # long before max_steps = 10^6
+    # the failure names its last step and its likely cause, the superbee limiter among them
+    assert 0 < err.step < 1e-3 * err.t_reached and f"(last step {err.step:.3g})" in str(err)
+    assert err.cause.startswith("stiffness") and "superbee limiter is piecewise linear" in err.cause
+    assert f"Likely cause: {err.cause}." in str(err)
+
+
+def test_the_likely_cause_names_the_culprits_the_settings_show():
+    from polyseg_mol._integrators._causes import likely_cause
+    from polyseg_mol._model import Model
+
+    smooth = Model.from_scene(pm.Scene.builtin("fig4a").replace(limiter="vanalbada"))
+    plain = likely_cause("error_test", pm.METHODS["cvode"](smooth))
+    assert plain.startswith("the local error cannot be brought within tolerance") and ";" not in plain
+    assert "rtol = 1e-15 is near float64's resolution" in likely_cause("error_test", pm.METHODS["cvode"](
+        smooth, rtol=1e-15))
+    kinked = Model.from_scene(pm.Scene.builtin("fig4a").replace(limiter="minmod"))
+    assert "minmod limiter is piecewise linear" in likely_cause("convergence", pm.METHODS["ida"](kinked))
+    assert "piecewise linear" not in likely_cause("nonfinite", pm.METHODS["tvd"](kinked))  # no Newton there
 
 
 def test_ida_refuses_a_system_superlu_mt_would_exit_on_and_the_process_lives():

@@ -84,8 +84,9 @@ def classify(record: dict) -> str:
 
 
 def relative_min_phi(result):
-    """``min phi / max phi(t = 0)``: below zero where a method lost positivity."""
-    return float(np.min(result.phi) / np.max(result.phi[0]))
+    """``min phi / max phi(t = 0)`` over the steps' ends and outputs: below zero where a method lost
+    positivity."""
+    return result.invariants["min_phi_relative"]
 
 
 @dataclass
