@@ -13,6 +13,8 @@ import time
 import pytest
 
 import polyseg_mol as pm
+from polyseg_mol._model import Model
+from polyseg_mol.studies import extreme_scenes
 
 #: discrete sizes 0.01 and 1: valid, and the explicit step shrinks 5000-fold as the mixture separates
 TINY_FINES = pm.Scene(sizes=[0.01, 1.0], mixture="fractions", fractions=(0.5, 0.5), C=1.0, D=0.0, nz=20,
@@ -55,8 +57,6 @@ def test_the_prediction_counts_the_step_of_the_separated_mixture():
 
 def test_a_stalled_adaptive_method_fails_saying_it_stagnated():
     """ida on five density bins without diffusion stalls near t = 0.1266 (steps that advance nothing)."""
-    from polyseg_mol.studies import extreme_scenes
-
     scene = extreme_scenes()["densities, five bins"]
     with pytest.raises(pm.SolverError, match="stagnated: the last 100 steps advanced t by") as info:
         pm.solve(scene, "ida")
@@ -65,22 +65,35 @@ def test_a_stalled_adaptive_method_fails_saying_it_stagnated():
     assert err.stats["steps"] < 10_000  # long before max_steps = 10^6
     # the failure names its last step and its likely cause, the superbee limiter among them
     assert 0 < err.step < 1e-3 * err.t_reached and f"(last step {err.step:.3g})" in str(err)
-    assert err.cause.startswith("stiffness") and "superbee limiter is piecewise linear" in err.cause
+    assert err.cause.startswith("stiffness") and "without diffusion the fronts stay sharp" in err.cause
     assert f"Likely cause: {err.cause}." in str(err)
+    assert err.suggestion.startswith("set numerics.limiter = upwind")
+
+
+def test_upwind_passes_where_the_limited_reconstructions_stall():
+    """The suggestion the failure above makes, checked: ida on the paper flux without diffusion."""
+    scene = extreme_scenes()["never steady (paper flux)"]
+    for limiter in ("superbee", "vanalbada"):
+        with pytest.raises(pm.SolverError, match="fronts stay sharp"):
+            pm.solve(scene.replace(limiter=limiter), "ida")
+    assert pm.solve(scene.replace(limiter="upwind"), "ida").t[-1] == scene.t_end
 
 
 def test_the_likely_cause_names_the_culprits_the_settings_show():
     from polyseg_mol._integrators._causes import likely_cause
-    from polyseg_mol._model import Model
 
-    smooth = Model.from_scene(pm.Scene.builtin("fig4a").replace(limiter="vanalbada"))
-    plain = likely_cause("error_test", pm.METHODS["cvode"](smooth))
+    def cause(kind, method, scene, **options):
+        return likely_cause(kind, pm.METHODS[method](Model.from_scene(scene), **options))
+
+    diffusive = pm.Scene.builtin("paper-fig2")
+    plain = cause("error_test", "cvode", diffusive)
     assert plain.startswith("the local error cannot be brought within tolerance") and ";" not in plain
-    assert "rtol = 1e-15 is near float64's resolution" in likely_cause("error_test", pm.METHODS["cvode"](
-        smooth, rtol=1e-15))
-    kinked = Model.from_scene(pm.Scene.builtin("fig4a").replace(limiter="minmod"))
-    assert "minmod limiter is piecewise linear" in likely_cause("convergence", pm.METHODS["ida"](kinked))
-    assert "piecewise linear" not in likely_cause("nonfinite", pm.METHODS["tvd"](kinked))  # no Newton there
+    assert "rtol = 1e-15 is near float64's resolution" in cause("error_test", "cvode", diffusive, rtol=1e-15)
+    fronts = pm.Scene.builtin("fig4b")  # D = 0
+    assert fronts.D == 0 and "without diffusion the fronts stay sharp and the superbee" in cause(
+        "convergence", "ida", fronts)
+    assert ";" not in cause("convergence", "ida", fronts.replace(limiter="upwind"))
+    assert ";" not in cause("nonfinite", "tvd", fronts)  # no Newton there
 
 
 def test_ida_refuses_a_system_superlu_mt_would_exit_on_and_the_process_lives():
@@ -225,3 +238,35 @@ def test_a_signal_during_the_write_leaves_the_old_file_and_no_temporary_file(tmp
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == code and "Traceback" not in err, err[-500:]
     assert out.read_bytes() == b"old" and sorted(p.name for p in tmp_path.iterdir()) == ["r.nc"]
+
+
+#: the documented bounds of docs/integrators.md#invariants, per method family
+ROUND_OFF = 1e-13
+FAMILIES = {
+    "tvd": "explicit", "tvd-ssprk3": "explicit",
+    "cvode-sparse": "exact", "cvode-gmres": "exact", "diffrax-kvaerno5": "exact",
+    "cvode": "approximate", "scipy-bdf": "approximate", "ida": "dae",
+}
+
+
+@pytest.mark.parametrize("method", list(FAMILIES))
+def test_each_method_family_keeps_its_documented_invariant_bound(method):
+    """Sorting fronts without diffusion (the stability set's uniform-shear bimixture)."""
+    scene = extreme_scenes()["uniform shear bimixture D=0"]
+    worst = pm.solve(scene, method).invariants
+    family = FAMILIES[method]
+    if family == "explicit":
+        assert worst["mass_error"] <= ROUND_OFF and worst["partition_error"] <= ROUND_OFF
+        assert worst["min_phi"] >= 0.0
+        return
+    defaults = pm.METHODS[method].defaults()
+    assert worst["min_phi_relative"] >= -250 * defaults["atol"]
+    assert worst["mass_error"] <= (defaults["rtol"] if family == "approximate" else ROUND_OFF)
+    assert worst["partition_error"] <= (ROUND_OFF * 10 if family == "exact" else defaults["rtol"])
+
+
+def test_the_implicit_negativity_bound_scales_with_atol():
+    scene = extreme_scenes()["uniform shear bimixture D=0"]
+    loose, tight = (pm.solve(scene, "cvode", atol=atol).invariants["min_phi_relative"] for atol in (1e-9, 1e-12))
+    assert -250e-9 <= loose < -1e-10  # measured -1.6e-8
+    assert -250e-12 <= tight and tight > 100 * loose  # measured -8.6e-12

@@ -134,7 +134,7 @@ class Integrator(abc.ABC):
         """The flat state at ``t`` in ``[self.t_old, self.t]`` or at an output time landed on."""
 
     def last_step(self) -> float | None:
-        """The size of the last internal step, or None where it is not known."""
+        """The size of the last internal step, or None where it is not known or did not advance t."""
         return self.t - self.t_old if self.t > self.t_old else None
 
     def rhs(self, y, t=None) -> np.ndarray:

@@ -1,18 +1,21 @@
 """The likely cause of an integrator's failure, in words, from what the run knows.
 
 Each failure kind has a cause that is always true of it; where the run's
-settings point at a specific culprit (a piecewise-linear limiter under
-Newton's method, a tolerance at float64's resolution) the cause names it.
+settings point at a specific culprit (sharp fronts under Newton's method: no
+diffusion and a limited reconstruction; a tolerance at float64's
+resolution) the cause names it.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-#: limiters with corners for r > 0: their Newton matrix jumps where the limiter switches branch
-PIECEWISE_LINEAR = ("superbee", "minmod", "mc", "koren")
 #: rtol below which float64 cannot resolve the error it asks for
 FLOAT64_RTOL = 1e3 * np.finfo(float).eps
+#: what to try where sharp fronts meet a limited reconstruction under Newton's method: on the
+#: stability set's D = 0 failures of ida, cvode-sparse and diffrax-kvaerno5, vanalbada and minmod
+#: failed as superbee did, and upwind passed on 6 of 9 (docs/integrators.md)
+UPWIND_HINT = "set numerics.limiter = upwind (first order, nothing switches at the fronts) or add diffusion"
 
 
 def limiter(model) -> str | None:
@@ -20,15 +23,33 @@ def limiter(model) -> str | None:
     return next((term.limiter for term in model.terms if hasattr(term, "limiter")), None)
 
 
+def sharp_fronts(model) -> bool:
+    """No diffusion and a limited reconstruction: fronts stay one cell wide and the reconstruction
+    switches branch across them (every limiter but upwind has a kink at r = 0)."""
+    name = limiter(model)
+    diffusive = any(getattr(term, "D", 0.0) > 0 for term in model.terms)
+    return name is not None and name != "upwind" and not diffusive
+
+
+def uses_newton(stepper) -> bool:
+    """Whether the method solves implicit stages by Newton's method (every adaptive one but tsit5)."""
+    return stepper.adaptive and stepper.name != "diffrax-tsit5"
+
+
 def _culprits(stepper, newton: bool) -> list[str]:
     found = []
     rtol = stepper.settings.get("rtol")
     if rtol is not None and rtol < FLOAT64_RTOL:
         found.append(f"rtol = {rtol:g} is near float64's resolution ({np.finfo(float).eps:.1e} relative)")
-    name = limiter(stepper.model)
-    if newton and name in PIECEWISE_LINEAR:
-        found.append(f"the {name} limiter is piecewise linear, so the Newton matrix jumps across its corners")
+    if newton and sharp_fronts(stepper.model):
+        found.append(f"without diffusion the fronts stay sharp and the {limiter(stepper.model)} reconstruction "
+                     "switches branch across them, so the Newton matrix jumps there")
     return found
+
+
+def newton_hint(stepper) -> str | None:
+    """An extra suggestion for a Newton method's failure where :func:`sharp_fronts` holds, or None."""
+    return UPWIND_HINT if uses_newton(stepper) and sharp_fronts(stepper.model) else None
 
 
 def likely_cause(kind: str, stepper) -> str:
@@ -37,8 +58,7 @@ def likely_cause(kind: str, stepper) -> str:
     ``kind`` is one of ``error_test``, ``convergence``, ``stagnation``,
     ``nonfinite``, ``explicit_cost``, ``steps``.
     """
-    implicit = stepper.adaptive and not stepper.name.startswith(("diffrax-tsit5", "diffrax-dopri"))
-    culprits = _culprits(stepper, newton=implicit)
+    culprits = _culprits(stepper, newton=uses_newton(stepper))
     base = {
         "error_test": "the local error cannot be brought within tolerance: a front too sharp for the step",
         "convergence": "Newton's iteration does not converge: the Jacobian misleads it at this step",

@@ -35,7 +35,7 @@ import numpy as np
 
 from .._errors import SolverError
 from .._jax import CACHE_EVENTS
-from ._causes import likely_cause
+from ._causes import likely_cause, newton_hint
 
 STAT_KEYS = ("steps", "rejected_steps", "rhs_evals", "jac_evals", "linear_solves",
              "wall_time", "compile_time", "cache_hits", "cache_misses", "min_phi")
@@ -44,6 +44,7 @@ NONFINITE = dict(reason="the state became NaN or infinite",
                  suggestion="lower cfl or loosen rtol/atol, use a smooth limiter (vanalbada), or check the scene",
                  kind="nonfinite")
 
+NEWTON_KINDS = ("error_test", "convergence", "stagnation")  # failures an implicit method's fronts can cause
 STALL_WINDOW = 100  # steps of an adaptive method over which its progress is judged
 STALL_REL = 1e-6  # mean step, relative to t, below which a method that cannot finish has stagnated
 
@@ -181,6 +182,7 @@ def integrate(stepper, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -
     t_steady = None
     closest = (math.inf, 0.0)  # smallest steady criterion seen at a step's end, and when
     recent = deque(maxlen=STALL_WINDOW + 1)  # t after the last calls of an adaptive stepper
+    last_step = None  # the size of the last step that advanced t
 
     def record(t, y):
         y = np.array(y, dtype=float)
@@ -206,6 +208,7 @@ def integrate(stepper, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -
                 raise StepFailure("too many steps", "raise max_steps, or use an implicit method", kind="steps")
             t_next = targets[0] if targets else t_end
             stats["steps"] += stepper.advance(min(t_next, t_end), max_steps - stats["steps"])
+            last_step = stepper.last_step() or last_step
             if not np.all(np.isfinite(stepper.y)):
                 raise StepFailure(**NONFINITE)
             stats["min_phi"] = min(stats["min_phi"], float(np.min(stepper.y)))
@@ -229,8 +232,10 @@ def integrate(stepper, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -
         run.finish(start)
         t_fail = stepper.t if failure.t is None else failure.t
         cause = likely_cause(failure.kind, stepper) if failure.kind else None
-        step = stepper.last_step() if stats["steps"] else None
-        raise SolverError(stepper.name, float(t_fail), stats, failure.reason, failure.suggestion,
+        hint = newton_hint(stepper) if failure.kind in NEWTON_KINDS else None
+        suggestion = f"{hint}; or {failure.suggestion}" if hint else failure.suggestion
+        step = (stepper.last_step() or last_step) if stats["steps"] else None
+        raise SolverError(stepper.name, float(t_fail), stats, failure.reason, suggestion,
                           cause=cause, step=step) from None
     run.finish(start)
     return RawSolution(t=np.asarray(out_t, dtype=float), y=np.asarray(out_y).reshape(len(out_t), y0.size),
