@@ -19,6 +19,7 @@ from ._errors import SceneError, SolverError
 from ._files import check_writable
 from ._progress import ProgressBar
 from ._scene import Scene, builtin_scenes
+from ._signals import Terminated, interruptible, on_sigterm, terminate
 from ._solve import solve
 
 PROG = "polyseg"
@@ -249,7 +250,7 @@ def _cmd_run(args) -> int:
 
     with ProgressBar(scene.t_end, enabled=not args.quiet) as bar:
         # no callback when nothing is drawn: a compiled program with one is neither faster nor cached
-        result = _interruptible(lambda: solve(scene, method=args.method, rtol=args.rtol, atol=args.atol,
+        result = interruptible(lambda: solve(scene, method=args.method, rtol=args.rtol, atol=args.atol,
                                               progress=bar if bar.active else None, **options))
 
     written = []
@@ -337,7 +338,7 @@ def main(argv=None) -> int:
         line ``polyseg: error: <message>`` on stderr.
     """
     parser = _build_parser()
-    previous = _on_sigterm(_terminate)
+    previous = on_sigterm(terminate)
     try:
         args = parser.parse_args(argv)
         return _COMMANDS[args.command](args)
@@ -354,51 +355,10 @@ def main(argv=None) -> int:
         return _fail(_one_line(exc), EXIT_USAGE)
     except KeyboardInterrupt:
         return _fail("interrupted", EXIT_INTERRUPT)
-    except _Terminated:
+    except Terminated:
         return _fail("terminated (SIGTERM); nothing was written", EXIT_TERMINATED)
     finally:
-        _on_sigterm(previous)
-
-
-def _interruptible(work):
-    """``work()`` in a daemon thread while this one waits, so that Ctrl-C and SIGTERM are handled
-    within a fraction of a second even inside a compiled program (where the main thread would not
-    run a signal handler until the program returns); the process then exits, the thread with it."""
-    import threading
-
-    box = {}
-
-    def target():
-        try:
-            box["value"] = work()
-        except BaseException as exc:  # noqa: BLE001 -- re-raised in the caller's thread
-            box["error"] = exc
-
-    thread = threading.Thread(target=target, name="polyseg-solve", daemon=True)
-    thread.start()
-    while thread.is_alive():
-        thread.join(0.1)
-    if "error" in box:
-        raise box["error"]
-    return box["value"]
-
-
-class _Terminated(BaseException):
-    """SIGTERM, raised where the process is, so that writes unwind as for Ctrl-C."""
-
-
-def _terminate(signum, frame):
-    raise _Terminated
-
-
-def _on_sigterm(handler):
-    """Install ``handler`` for SIGTERM (main thread only); return the one it replaces."""
-    import signal
-    import threading
-
-    if handler is None or threading.current_thread() is not threading.main_thread():
-        return None
-    return signal.signal(signal.SIGTERM, handler)
+        on_sigterm(previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

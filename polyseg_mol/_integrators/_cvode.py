@@ -19,7 +19,7 @@ class CVODE(SundialsIntegrator):
     Options
     -------
     rtol, atol : float
-        Tolerances (default 1e-6, 1e-9).
+        Tolerances (default 1e-6, 1e-12).
     lmm : {"BDF", "Adams"}
         Linear multistep family, default BDF.
     max_steps : int

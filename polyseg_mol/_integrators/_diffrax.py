@@ -56,7 +56,7 @@ class DiffraxIntegrator(Integrator):
     -------
     rtol, atol : float
         Tolerances of the PID step-size controller and of the Newton
-        iterations (default 1e-6, 1e-9).  Traced: changing them does not
+        iterations (default 1e-6, 1e-12).  Traced: changing them does not
         recompile.
     max_steps : int
         Steps allowed over the whole run (default 1 000 000).

@@ -33,7 +33,7 @@ class IDA(SundialsIntegrator):
     Options
     -------
     rtol, atol : float
-        Tolerances (default 1e-6, 1e-9).
+        Tolerances (default 1e-6, 1e-12).
     max_steps : int
         Internal steps allowed over the whole run (default 1 000 000).
 

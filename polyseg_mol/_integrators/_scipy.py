@@ -26,7 +26,7 @@ class ScipyIntegrator(Integrator):
     Options
     -------
     rtol, atol : float
-        Tolerances (default 1e-6, 1e-9).
+        Tolerances (default 1e-6, 1e-12).
     max_steps : int
         Steps allowed over the whole run (default 1 000 000).
     backend : {"auto", "numpy", "jax"}
