@@ -48,9 +48,7 @@ def _two_argument(progress):
     try:
         inspect.signature(progress).bind(0.0, 0.0)
         return progress
-    except TypeError:
-        return lambda t, dt: progress(t)
-    except ValueError:  # no signature to inspect (some builtins): the documented one-argument form
+    except (TypeError, ValueError):  # one argument, or no signature to inspect (some builtins)
         return lambda t, dt: progress(t)
 
 

@@ -320,7 +320,7 @@ class Segregation(Term):
         """``C max sqrt(1 - z) / s_min * max|s / sbar - rho / rhobar| / dz``, the means at their
         extremes: a trace of the coarsest grains in a layer of the finest (the lightest in the
         heaviest) moves fastest.  With the ``paper`` flux the means drift with the partition, so
-        the rate can exceed this somewhat."""
+        runs can exceed it (fig4b: 4187 steps against 2920 predicted)."""
         s = self.sizes.s
         rho = np.ones(1) if self.rho is None else self.rho
         rel = max(s.max() / s.min() - rho.min() / rho.max(), rho.max() / rho.min() - s.min() / s.max())

@@ -224,7 +224,7 @@ def integrate(stepper, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -
                 ti = targets.popleft()
                 record(ti, stepper.state_at(ti))
             if progress is not None:
-                progress(stepper.t if t_steady is None else t_steady, stepper.t - stepper.t_old)
+                progress(stepper.t if t_steady is None else t_steady, stepper.last_step() or math.nan)
         if t_steady is not None:
             record(t_steady, stepper.state_at(t_steady) if t_steady > 0 else y0)
     except StepFailure as failure:
