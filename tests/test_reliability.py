@@ -213,7 +213,7 @@ def test_ctrl_c_inside_a_compiled_diffrax_program_ends_the_cli_at_once(tmp_path)
     cmd = [sys.executable, "-m", "polyseg_mol", "run", "paper-fig2", "--method", "diffrax-tsit5", "--no-cache",
            "--set", "grid.nz=300", "--out", str(out)]  # well over a minute, most of it in XLA
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(15.0)
+    time.sleep(10.0)  # imports done: compiling or solving, each one XLA call
     assert proc.poll() is None
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=30)  # measured: 0.4 to 0.6 s after the signal (before: still running at 40 s)
