@@ -13,8 +13,8 @@ import numpy as np
 #: rtol below which float64 cannot resolve the error it asks for
 FLOAT64_RTOL = 1e3 * np.finfo(float).eps
 #: what to try where sharp fronts meet a limited reconstruction under Newton's method: on the
-#: stability set's D = 0 failures of ida, cvode-sparse and diffrax-kvaerno5, vanalbada and minmod
-#: failed as superbee did, and upwind passed on 6 of 9 (docs/integrators.md)
+#: stability set's eight D = 0 failures of ida, cvode-sparse and diffrax-kvaerno5 with superbee,
+#: upwind passed on 6, vanalbada on 1, minmod on none (docs/integrators.md)
 UPWIND_HINT = "set numerics.limiter = upwind (first order, nothing switches at the fronts) or add diffusion"
 
 
