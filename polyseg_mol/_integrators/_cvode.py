@@ -31,10 +31,11 @@ class CVODE(SundialsIntegrator):
     nonnegative : bool
         Constrain ``phi >= 0`` with SUNDIALS' inequality constraints (default
         False).  Where a step would make a volume fraction negative, CVODE
-        shortens it and adjusts the correction of the violating components;
+        shortens it or projects a small violation back onto ``phi >= 0``;
         measured on the uniform-shear bimixture without diffusion, the most
-        negative ``phi`` goes from -1.7e-8 to -6e-10, but the volume of each
-        size is then kept only to 1.3e-8 instead of 4e-14.
+        negative ``phi`` goes from -8.6e-12 to -3.1e-13, but the volume of
+        each size is then kept only to 1.9e-12 instead of 2.8e-15 (1.8e-6 on
+        sizes 0.01 and 1, docs/integrators.md).
     """
 
     linear_solver: ClassVar[LinearSolver]

@@ -23,6 +23,7 @@ state there linearly between the step's end points.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import ClassVar
 
@@ -71,7 +72,7 @@ class ExplicitTVD(Integrator):
         """Fail when the steps taken (and ``steps_now`` not yet counted) plus those the
         current stable step needs to reach ``t_end`` exceed ``max_steps``."""
         rate, cfl, limit = float(self.rate), self.settings["cfl"], self.settings["max_steps"]
-        separated = self.model.separated_rate()
+        separated = self.separated_rate
         worst = max(rate, separated)
         if not (worst > 0 and math.isfinite(worst)):
             return
@@ -84,6 +85,11 @@ class ExplicitTVD(Integrator):
                 f"to reach t_end = {self.t_end:g}, more than max_steps = {limit}",
                 "use an implicit method (cvode-gmres or cvode), a coarser grid, or raise max_steps",
                 t=self.t, steps=steps_now, kind="explicit_cost")
+
+    @functools.cached_property
+    def separated_rate(self) -> float:
+        """The model's :meth:`~polyseg_mol.Model.separated_rate`, computed once per run."""
+        return self.model.separated_rate()
 
     def _tendency(self, u, t):
         self.run.stats["rhs_evals"] += 1

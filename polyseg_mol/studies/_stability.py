@@ -85,7 +85,7 @@ def classify(record: dict) -> str:
 
 def relative_min_phi(result):
     """``min phi / max phi(t = 0)`` over the steps' ends and outputs: below zero where a method lost
-    positivity."""
+    positivity (a module-level function, so that worker processes can unpickle it)."""
     return result.invariants["min_phi_relative"]
 
 
