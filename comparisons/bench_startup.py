@@ -145,7 +145,7 @@ SWITCH = """
 import json, sys, time
 import numpy as np
 import polyseg_mol as pm
-from polyseg_mol._jax import compiled
+from polyseg_mol.model._jax import compiled
 nz, ns = int(sys.argv[1]), int(sys.argv[2])
 scene = pm.Scene.builtin("paper-fig2").replace(nz=nz, ns=ns, limiter="vanalbada")
 model = pm.Model.from_scene(scene)

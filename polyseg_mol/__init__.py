@@ -2,14 +2,12 @@
 solved by the method of lines."""
 
 from . import cache, exact, reductions
-from ._errors import SceneError, SolverError
-from ._grid import Grid, SizeClasses
-from ._integrators import METHODS
-from ._limiters import LIMITERS
-from ._model import Model
 from ._result import Result
-from ._scene import Layer, Scene, builtin_scenes
 from ._solve import SteadyStateNotReached, segregation_time, solve
+from .errors import SceneError, SolverError
+from .integrators import METHODS
+from .model import LIMITERS, Grid, Model, SizeClasses
+from .problem import Layer, Scene, builtin_scenes
 from .studies import convergence, stability, sweep, work_precision
 
 __version__ = "0.1.0"

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._diagnostics import steady_criterion
+from .model._diagnostics import steady_criterion
 
 
 @dataclass(frozen=True, eq=False)
@@ -90,7 +90,7 @@ class Result:
         """Largest relative change of a class's volume since t = 0, shape (nt,).
 
         For a manufactured scene, the change beyond what its sources and wall
-        fluxes put in (``Forcing.volume_change`` in :mod:`polyseg_mol.exact._manufactured`).
+        fluxes put in (``Forcing.volume_change`` in :mod:`polyseg_mol.model._forcing`).
         """
         m = self.mass
         expected = m[0]
@@ -168,14 +168,14 @@ class Result:
         """Write :meth:`to_xarray` to a netCDF-4 file, atomically.
 
         The file is the one ``to_xarray().to_netcdf(path)`` writes, without
-        importing xarray (see :mod:`polyseg_mol._netcdf`).  It appears only
+        importing xarray (see :mod:`polyseg_mol.io._netcdf`).  It appears only
         once it is complete; a failure leaves nothing behind.  Returns the
         path as a :class:`pathlib.Path`.
         """
         from pathlib import Path
 
-        from . import _netcdf
-        from ._files import written
+        from .io import _netcdf
+        from .io._files import written
 
         path = Path(path)
         if not path.parent.is_dir():

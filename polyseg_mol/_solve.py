@@ -7,11 +7,11 @@ import math
 
 import numpy as np
 
-from ._errors import SceneError
-from ._integrators import get_integrator
-from ._model import model_and_initial_state
 from ._result import Result
-from ._scene import Scene
+from .errors import SceneError
+from .integrators import get_integrator
+from .model._model import model_and_initial_state
+from .problem._scene import Scene
 
 
 def _check_scene(scene) -> Scene:
@@ -144,7 +144,7 @@ def segregation_time(scene_or_result, tol: float = 0.01, *, method: str = "tvd",
     """
     tol = _check_positive("tol", tol)
     if isinstance(scene_or_result, Result):
-        from ._diagnostics import crossing_time
+        from .model._diagnostics import crossing_time
 
         r = scene_or_result
         values = r.steady_criterion

@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from polyseg_mol import LIMITERS, Model, Scene
-from polyseg_mol._jax import compiled
+from polyseg_mol.model._jax import compiled
 
 NZ = 8
 # max |f_numpy - f_jax| <= TOL * max(1, max |f_numpy|)
@@ -142,7 +142,7 @@ def test_rheology_does_not_change_the_rhs(random_state):
 def test_auto_backend_switches_on_the_number_of_unknowns():
     from types import SimpleNamespace
 
-    from polyseg_mol._integrators._backend import JAX_FROM_UNKNOWNS, resolve
+    from polyseg_mol.integrators._backend import JAX_FROM_UNKNOWNS, resolve
 
     small = SimpleNamespace(n_unknowns=JAX_FROM_UNKNOWNS - 1, forcing=None)
     large = SimpleNamespace(n_unknowns=JAX_FROM_UNKNOWNS, forcing=None)

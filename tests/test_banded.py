@@ -1,4 +1,4 @@
-"""Lane-parallel pentadiagonal LU (``polyseg_mol._banded``) against dense solves."""
+"""Lane-parallel pentadiagonal LU (``polyseg_mol.linalg._banded``) against dense solves."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import polyseg_mol as pm
-from polyseg_mol import _banded as banded
+from polyseg_mol.linalg import _banded as banded
 
 NZ, LANES = 13, 4
 
@@ -63,8 +63,8 @@ def test_a_zero_pivot_is_detected_and_the_fallback_handles_it():
 @pytest.mark.parametrize("limiter", ["superbee", "upwind"])
 def test_preconditioner_paths_agree(limiter, monkeypatch):
     """``P^-1 r`` by the unpivoted scans and by LAPACK (forced) agree to round-off."""
-    from polyseg_mol._mixture import initial_phi
-    from polyseg_mol._preconditioner import SeparablePreconditioner
+    from polyseg_mol.linalg._preconditioner import SeparablePreconditioner
+    from polyseg_mol.model._mixture import initial_phi
 
     scene = pm.Scene.builtin("paper-fig2").replace(limiter=limiter)
     model = pm.Model.from_scene(scene)
@@ -85,8 +85,8 @@ def test_preconditioner_paths_agree(limiter, monkeypatch):
 def test_numpy_preconditioner_matches_the_compiled_one():
     """Coloured one-sided differences of the numpy tendency give ``J_sep`` to about sqrt(eps)
     of the AD values, and LAPACK's solve then agrees with the scans to the same order."""
-    from polyseg_mol._mixture import initial_phi
-    from polyseg_mol._preconditioner import SeparablePreconditioner
+    from polyseg_mol.linalg._preconditioner import SeparablePreconditioner
+    from polyseg_mol.model._mixture import initial_phi
 
     scene = pm.Scene.builtin("paper-fig2")  # superbee is piecewise linear: no kink within h of these states
     model = pm.Model.from_scene(scene)

@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from polyseg_mol import Scene, SolverError, cli, solve
-from polyseg_mol._integrators import METHODS
-from polyseg_mol._progress import ProgressBar
+from polyseg_mol import Scene, SolverError, solve
+from polyseg_mol.cli import _main as cli
 from polyseg_mol.cli import main, parse_value
-from polyseg_mol.plotting import plot_fig2
+from polyseg_mol.integrators import METHODS
+from polyseg_mol.io._progress import ProgressBar
+from polyseg_mol.io.plotting import plot_fig2
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

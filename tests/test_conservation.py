@@ -11,6 +11,7 @@ import pytest
 
 import polyseg_mol as pm
 from polyseg_mol import LIMITERS, Scene
+from polyseg_mol.model import _mixture
 
 TVD_METHODS = ("tvd", "tvd-ssprk2", "tvd-ssprk3")
 FIG2_T = np.linspace(0.0, 25.0, 26)
@@ -152,12 +153,12 @@ def layered(inverse_bi_scene, inverse_bin_scene):
 
 
 def test_layered_initial_condition(layered):
-    phi = pm._mixture.initial_phi(layered["bi-D0"])
+    phi = _mixture.initial_phi(layered["bi-D0"])
     z = pm.Grid(layered["bi-D0"].nz).centres
     assert np.array_equal(phi[z < 0.5], np.tile([0.0, 1.0], ((z < 0.5).sum(), 1)))
     assert np.array_equal(phi[z > 0.5], np.tile([1.0, 0.0], ((z > 0.5).sum(), 1)))
-    bins = pm._mixture.initial_phi(layered["bins-D0"])
-    s = pm._mixture.size_classes(layered["bins-D0"]).s
+    bins = _mixture.initial_phi(layered["bins-D0"])
+    s = _mixture.size_classes(layered["bins-D0"]).s
     np.testing.assert_allclose(bins[0], np.where(s >= 0.75, 4.0, 0.0))
     np.testing.assert_allclose(bins[-1], np.where(s <= 0.75, 4.0, 0.0))
 

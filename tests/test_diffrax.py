@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 import polyseg_mol as pm
-from polyseg_mol import _integrators
-from polyseg_mol._integrators._diffrax import DENSE_MAX
-from polyseg_mol._model import model_and_initial_state
+from polyseg_mol import integrators as _integrators
+from polyseg_mol.integrators.diffrax._integrator import DENSE_MAX
+from polyseg_mol.model._model import model_and_initial_state
 
 METHODS = ("diffrax-kvaerno5", "diffrax-kencarp4", "diffrax-tsit5")
 RTOL = 1e-8
@@ -157,7 +157,7 @@ def test_progress_is_reported(fig2):
 def test_program_without_progress_has_no_host_callback():
     """JAX writes no program with host callbacks to the persistent cache: diffrax's own input
     checks must not add one; the progress meter does (so the check can fail)."""
-    from polyseg_mol._integrators._diffrax_program import lowered
+    from polyseg_mol.integrators.diffrax._program import lowered
 
     model = pm.Model.from_scene(pm.Scene(name="tiny", nz=4, ns=2, s_min=0.5, s_max=1.0, t_end=0.1))
     quiet, metered = (lowered(model, "explicit", 64, False, progress, 100, "auto", False).as_text()
@@ -188,8 +188,8 @@ def test_structured_linear_solvers_are_exact(fig2, nz):
     import jax.numpy as jnp
     import lineax as lx
 
-    from polyseg_mol._integrators._diffrax_linear import BlockTridiagonal, SizeTridiagonal
-    from polyseg_mol._terms import Diffusion
+    from polyseg_mol.integrators.diffrax._linear import BlockTridiagonal, SizeTridiagonal
+    from polyseg_mol.model._terms import Diffusion
     model, phi0 = model_and_initial_state(fig2.replace(nz=nz, limiter="vanalbada"))
     shape = (model.nz, model.ns)
     y = jnp.asarray(phi0.reshape(-1)) + 0.01 * jnp.sin(jnp.arange(phi0.size))

@@ -5,7 +5,7 @@ import pytest
 
 import polyseg_mol as pm
 from polyseg_mol import exact
-from polyseg_mol.exact import _manufactured
+from polyseg_mol.model import _forcing as _manufactured
 
 
 def scene(name="rocking", **changes):

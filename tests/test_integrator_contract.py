@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 import polyseg_mol as pm
-from polyseg_mol._integrators import STAT_KEYS
-from polyseg_mol._integrators._scipy import ScipyBDF
-from polyseg_mol._model import model_and_initial_state
+from polyseg_mol.integrators import STAT_KEYS
+from polyseg_mol.integrators._scipy import ScipyBDF
+from polyseg_mol.model._model import model_and_initial_state
 
 # Every method the package ships; dropping one from the registry fails here.
 SHIPPED = {

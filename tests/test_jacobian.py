@@ -21,8 +21,8 @@ import pytest
 import scipy.sparse as sp
 
 from polyseg_mol import Model, Scene
-from polyseg_mol._jacobian import ColouredJacobian, is_valid_colouring, structure
-from polyseg_mol._jax import compiled, jax_modules
+from polyseg_mol.linalg._jacobian import ColouredJacobian, is_valid_colouring, structure
+from polyseg_mol.model._jax import compiled, jax_modules
 
 # name -> (scene, expected stencil radius, sizes coupled)
 CASES = {

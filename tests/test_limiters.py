@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from polyseg_mol import LIMITERS, SceneError
-from polyseg_mol._limiters import get_limiter
+from polyseg_mol.model._limiters import get_limiter
 
 
 def ref_upwind(r):

@@ -17,8 +17,9 @@ import pytest
 
 import polyseg_mol as pm
 from polyseg_mol import LIMITERS, Model, Scene
-from polyseg_mol._operators import reconstruct
-from polyseg_mol._terms import Diffusion, Segregation
+from polyseg_mol.model import _mixture
+from polyseg_mol.model._operators import reconstruct
+from polyseg_mol.model._terms import Diffusion, Segregation
 
 # |sum_j w_j F_j| at a face, relative to the largest sum_j w_j |F_j| (floored at 1);
 # measured up to ~4e-16 on these states.
@@ -161,7 +162,7 @@ def test_face_velocity_positive_for_sizes_above_sbar(base, flux, random_state):
 
 
 def test_velocity_sign_on_uniform_mixture(fig2_scene):
-    model, phi0 = pm.Model.from_scene(fig2_scene), pm._mixture.initial_phi(fig2_scene)
+    model, phi0 = pm.Model.from_scene(fig2_scene), _mixture.initial_phi(fig2_scene)
     v = face_fluxes(model, phi0, np).velocity
     sbar = model.mean_size(phi0)[0]
     assert sbar == pytest.approx(0.75)

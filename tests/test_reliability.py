@@ -13,7 +13,7 @@ import time
 import pytest
 
 import polyseg_mol as pm
-from polyseg_mol._model import Model
+from polyseg_mol.model._model import Model
 from polyseg_mol.studies import extreme_scenes
 
 #: discrete sizes 0.01 and 1: valid, and the explicit step shrinks 5000-fold as the mixture separates
@@ -79,7 +79,7 @@ def test_upwind_passes_where_the_limited_reconstructions_stall():
 
 
 def test_the_likely_cause_names_the_culprits_the_settings_show():
-    from polyseg_mol._integrators._causes import likely_cause
+    from polyseg_mol.integrators._causes import likely_cause
 
     def cause(kind, method, scene, **options):
         return likely_cause(kind, pm.METHODS[method](Model.from_scene(scene), **options))

@@ -11,7 +11,8 @@ import xarray as xr
 from scipy.integrate import quad
 
 import polyseg_mol as pm
-from polyseg_mol import Scene, _netcdf
+from polyseg_mol import Scene
+from polyseg_mol.io import _netcdf
 
 RHEOLOGY = dict(theta=27.0, mu_c=0.32, k=0.7)
 
@@ -91,7 +92,7 @@ def test_segregation_intensifies_the_velocity(fig2_result):
 
 
 def _crossing(t, values, tol):
-    """First linear crossing of ``tol`` (independent of polyseg_mol._diagnostics)."""
+    """First linear crossing of ``tol`` (independent of polyseg_mol.model._diagnostics)."""
     for k in range(len(t)):
         if values[k] <= tol:
             if k == 0:

@@ -10,7 +10,7 @@ import pytest
 
 import polyseg_mol as pm
 from polyseg_mol import Layer, Scene, SceneError, builtin_scenes
-from polyseg_mol._mixture import initial_phi
+from polyseg_mol.model._mixture import initial_phi
 
 BI = {"sizes": [0.5, 1.0], "mixture": "fractions", "fractions": [0.5, 0.5], "D": 0.0}
 

@@ -14,8 +14,8 @@ import pytest
 import xarray as xr
 
 import polyseg_mol as pm
-from polyseg_mol._mixture import initial_phi
 from polyseg_mol.cli import main
+from polyseg_mol.model._mixture import initial_phi
 
 BIMIX = dict(sizes=[0.5, 1.0], mixture="fractions", fractions=[0.3, 0.7], C=1.0, D=0.0, nz=10, t_end=2.0)
 
@@ -63,7 +63,7 @@ def test_implicit_and_explicit_methods_agree_under_uniform_shear():
 
 def test_dae_form_follows_the_profile():
     """ida's DAE (face means as unknowns) has the ODE's tendency at its consistent state."""
-    from polyseg_mol._dae import DAEForm
+    from polyseg_mol.linalg._dae import DAEForm
 
     scene = pm.Scene(**{**BIMIX, "mixture": "layered", "fractions": None}, shear="uniform",
                      layers=[{"top": 0.5, "fractions": [0.0, 1.0]}, {"top": 1.0, "fractions": [1.0, 0.0]}])

@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 
 import polyseg_mol as pm
-from polyseg_mol._diagnostics import steady_criterion
-from polyseg_mol._integrators import STAT_KEYS
+from polyseg_mol.integrators import STAT_KEYS
+from polyseg_mol.model._diagnostics import steady_criterion
 
 RTOL, ATOL = 1e-8, 1e-10
 STEP_BUDGET = 5000  # cvode needs ~1300 steps on Fig. 2 and ~2000 to the steady state of Fig. 4(a)
@@ -51,9 +51,9 @@ def _preconditioner_error(model, gamma=0.3, seed=5, backend="jax"):
     must reproduce.  Returns the two largest discrepancies relative to
     ``max |r|``.
     """
-    from polyseg_mol._jacobian import ColouredJacobian
-    from polyseg_mol._mixture import initial_phi
-    from polyseg_mol._preconditioner import SeparablePreconditioner
+    from polyseg_mol.linalg._jacobian import ColouredJacobian
+    from polyseg_mol.linalg._preconditioner import SeparablePreconditioner
+    from polyseg_mol.model._mixture import initial_phi
 
     rng = np.random.default_rng(seed)
     pre = SeparablePreconditioner(model, backend)
@@ -185,7 +185,7 @@ def test_cvode_sparse_uses_the_coloured_jacobian(outcome, fig2_scene):
 
 def test_cvode_band_counts_its_difference_quotient_jacobians(outcome, fig2_scene):
     """SUNDIALS' band DQ Jacobian costs ``lband + uband + 1`` RHS calls, all counted."""
-    from polyseg_mol._jacobian import half_bandwidth
+    from polyseg_mol.linalg._jacobian import half_bandwidth
 
     r = _fig2(outcome, fig2_scene, "cvode")
     jac, rhs = r.stats["jac_evals"], r.stats["rhs_evals"]

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 import polyseg_mol as pm
-from polyseg_mol._diagnostics import steady_criterion
-from polyseg_mol._jacobian import half_bandwidth, structure
-from polyseg_mol._jax import compiled, jax_modules
-from polyseg_mol._model import Model
-from polyseg_mol._terms import Diffusion, Segregation
+from polyseg_mol.linalg._jacobian import half_bandwidth, structure
+from polyseg_mol.model._diagnostics import steady_criterion
+from polyseg_mol.model._jax import compiled, jax_modules
+from polyseg_mol.model._model import Model
+from polyseg_mol.model._terms import Diffusion, Segregation
 
 
 def test_a_scene_builds_only_the_terms_it_needs():

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import polyseg_mol as pm
-from polyseg_mol._integrators._tvd_jax import PROGRESS_EVERY
+from polyseg_mol.integrators._tvd_jax import PROGRESS_EVERY
 
 
 @pytest.mark.parametrize("method", ["tvd", "tvd-ssprk2", "tvd-ssprk3"])

@@ -1,146 +1,14 @@
-"""Manufactured solutions: a chosen smooth ``phi_e(z, s, t)`` made exact by a source and wall fluxes.
-
-A solution of the library keeps the partition of unity by construction,
-``phi_j = exp(theta_j) / sum_k w_k exp(theta_k)``, with logits
-``theta_j = sigma_j h(z, t)`` in the classes' centred sizes
-``sigma_j = (s_j - mean s) / (max s - min s)``:
-
-- ``"rocking"``: ``h = 2 cos(pi z) cos(2 t)``, the mixture rocking between
-  normal and inverse grading;
-- ``"drift"``: ``h = 3 (z - 1/2) - sin(pi z + t)``, with a gradient at both
-  walls, so that the diffusive wall fluxes do not vanish;
-- ``"breathing"``: ``h = 2 sin(2 t)``, uniform in height: every limiter
-  reconstructs it exactly, so a run's error is its time-stepping error alone.
-
-Its continuous flux ``F = phi v - D dphi/dz`` (``v`` the segregation velocity
-of eq. 3.2 under the scene's profile) is differentiated by JAX.  The finite-
-volume equation of the cell averages is exact for ``phi_e`` when each cell
-gets the source
-
-    S_i(t) = d/dt avg_i phi_e + (F(z_{i+1/2}) - F(z_{i-1/2})) / dz
-
-and the walls carry ``F(0, t)`` and ``F(1, t)`` instead of no flux.  Cell
-averages are 8-point Gauss-Legendre sums per cell (exact to round-off for
-these entire functions on cells of ``dz <= 0.1``).
-"""
+"""The exact solution of a manufactured scene (the forcing that makes it exact is
+:mod:`polyseg_mol.model._forcing`)."""
 
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
-GAUSS_POINTS = 8
-
-
-def _centred_sizes(s, xp):
-    span = float(np.max(s) - np.min(s))
-    return xp.zeros_like(s) if span == 0 else (s - float(np.mean(s))) / span
-
-
-def _logit_rocking(z, t, xp):
-    return 2.0 * xp.cos(math.pi * z) * xp.cos(2.0 * t)
-
-
-def _logit_drift(z, t, xp):
-    return 3.0 * (z - 0.5) - xp.sin(math.pi * z + t)
-
-
-def _logit_breathing(z, t, xp):
-    return 2.0 * xp.sin(2.0 * t) * xp.ones_like(z)
-
-
-#: name -> height-time profile ``h(z, t)`` of the logits
-SOLUTIONS = {"rocking": _logit_rocking, "drift": _logit_drift, "breathing": _logit_breathing}
-
-
-def softmax_profile(h):
-    """``phi(z, t, s, w, xp)`` with logits ``sigma_j h(z, t)``, normalised to ``sum_j w_j phi_j = 1``."""
-    def phi(z, t, s, w, xp):
-        theta = h(z, t, xp)[..., None] * _centred_sizes(s, xp)
-        theta = theta - xp.max(theta, axis=-1, keepdims=True)
-        e = xp.exp(theta)
-        return e / (e @ w)[..., None]
-
-    return phi
-
-
-@dataclass(frozen=True)
-class Forcing:
-    """The source and wall fluxes that make a manufactured solution exact on ``nz`` cells.
-
-    Value-equal and hashable (a field of :class:`~polyseg_mol.Model`).
-    """
-
-    name: str
-    nz: int
-    s: tuple[float, ...]
-    w: tuple[float, ...]
-    rho: tuple[float, ...] | None
-    C: float
-    D: float
-    shear: str
-    segregates: bool
-
-    @classmethod
-    def of(cls, scene, sizes) -> Forcing:
-        rho = None
-        if scene.density is not None and len(set(scene.density)) > 1:
-            rho = tuple(float(r) for r in scene.density)
-        return cls(name=scene.manufactured, nz=scene.nz, s=tuple(sizes.sizes), w=tuple(sizes.weights), rho=rho,
-                   C=float(scene.C), D=float(scene.D), shear=scene.shear,
-                   segregates=scene.C > 0 and (sizes.ns > 1 or rho is not None))
-
-    @property
-    def solution(self):
-        return solution_function(self.name)
-
-    def cell_averages(self, t, xp=np):
-        """Exact cell averages of ``phi_e`` at time ``t``, shape (nz, ns)."""
-        nodes, weights = np.polynomial.legendre.leggauss(GAUSS_POINTS)
-        dz = 1.0 / self.nz
-        z = (np.arange(self.nz)[:, None] + 0.5 * (nodes + 1.0)) * dz
-        s, w = np.asarray(self.s), np.asarray(self.w)
-        return xp.tensordot(self.solution(xp.asarray(z), t, s, w, xp), 0.5 * weights, axes=([1], [0]))
-
-    def continuous_flux(self, z, t, jax, jnp):
-        """``phi v - D dphi/dz`` of ``phi_e`` at heights ``z`` (shape (n,)) and time ``t``, (n, ns)."""
-        s, w = np.asarray(self.s), np.asarray(self.w)
-        phi_of_z = lambda zz: self.solution(zz, t, s, w, jnp)  # noqa: E731
-        phi, dphi_dz = jax.jvp(phi_of_z, (z,), (jnp.ones_like(z),))
-        flux = -self.D * dphi_dz
-        if self.segregates:
-            sbar = phi @ (w * s)
-            rel = s / sbar[:, None] - (1.0 if self.rho is None else np.asarray(self.rho) / (
-                phi @ (w * np.asarray(self.rho)))[:, None])
-            g = jnp.sqrt(jnp.clip(1.0 - z, 0.0, None)) / sbar if self.shear == "bagnold" else jnp.ones_like(z)
-            flux = flux + self.C * phi * g[:, None] * rel
-        return flux
-
-    def source_and_walls(self, t):
-        """``(S, F_walls)``: the cell sources (nz, ns) and the fluxes through z = 0 and 1 (2, ns)."""
-        source, walls = _compiled(self)(float(t))
-        return np.asarray(source), np.asarray(walls)
-
-    def volume_change(self, t) -> np.ndarray:
-        """``int_0^t`` of the sources plus the net wall inflow, per class, shape (len(t), ns).
-
-        By the construction of the source this integral is exactly the change
-        of ``int phi_e dz``, which is how it is evaluated (no quadrature in t).
-        """
-        initial = self.cell_averages(0.0).mean(axis=0)
-        return np.stack([self.cell_averages(float(ti)).mean(axis=0) - initial for ti in np.atleast_1d(t)])
-
-    def tendency(self, t) -> np.ndarray:
-        """What the source and the wall fluxes add to ``dphi/dt`` at time ``t``, (nz, ns)."""
-        source, walls = self.source_and_walls(t)
-        out = source.copy()
-        out[0] += walls[0] * self.nz
-        out[-1] -= walls[1] * self.nz
-        return out
+from ..model._forcing import SOLUTIONS, Forcing
 
 
 class ManufacturedSolution:
@@ -155,11 +23,11 @@ class ManufacturedSolution:
     steady = False
 
     def __init__(self, scene):
-        from .._mixture import size_classes
+        from ..model._mixture import size_classes
         from ._steady import Physics
 
         if scene.manufactured is None:
-            from .._errors import SceneError
+            from ..errors import SceneError
 
             raise SceneError("verification.manufactured: the scene names no manufactured solution; "
                              f"choose one of {', '.join(SOLUTIONS)}")
@@ -200,27 +68,3 @@ def manufactured(scene) -> ManufacturedSolution:
         If the scene names none.
     """
     return ManufacturedSolution(scene)
-
-
-@functools.lru_cache(maxsize=32)
-def _compiled(forcing: Forcing):
-    """The jitted ``t -> (S, F_walls)`` of ``forcing``, one per value (models differing only in
-    their limiter share it)."""
-    from .._jax import jax_modules
-
-    jax, jnp = jax_modules()
-    faces = jnp.linspace(0.0, 1.0, forcing.nz + 1)
-
-    def source_and_walls(t):
-        averages = lambda tt: forcing.cell_averages(tt, jnp)  # noqa: E731
-        d_dt = jax.jvp(averages, (t,), (jnp.ones_like(t),))[1]
-        flux = forcing.continuous_flux(faces, t, jax, jnp)
-        return d_dt + (flux[1:] - flux[:-1]) * forcing.nz, flux[jnp.array([0, -1])]
-
-    return jax.jit(source_and_walls)
-
-
-@functools.cache
-def solution_function(name):
-    """``phi_e(z, t, s, w, xp)`` of the library solution ``name``."""
-    return softmax_profile(SOLUTIONS[name])

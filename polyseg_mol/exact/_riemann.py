@@ -25,8 +25,8 @@ import math
 
 import numpy as np
 
-from .._errors import SceneError
-from .._mixture import initial_phi
+from ..errors import SceneError
+from ..model._mixture import initial_phi
 from ._steady import Physics
 
 

@@ -2,7 +2,7 @@
 
 At a steady state with no-flux walls the flux of every class vanishes at
 every height, ``D dphi_j/dz = phi_j v_j`` with ``v_j = C g (s_j / sbar -
-rho_j / rhobar)`` and ``g = gammadot / K`` (:mod:`polyseg_mol._shear`).  So
+rho_j / rhobar)`` and ``g = gammadot / K`` (:mod:`polyseg_mol.model._shear`).  So
 
     ln phi_j(z) = ln a_j + (C / D) (s_j P(z) - rho_j Q(z)),
     P' = g / sbar,  Q' = g / rhobar  (Q' = g without densities, as in the model),
@@ -23,8 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._errors import SceneError
-from .._mixture import initial_phi, size_classes
+from ..errors import SceneError
+from ..model._mixture import initial_phi, size_classes
 
 ODE_RTOL = 1e-13
 ODE_ATOL = 1e-16

@@ -163,7 +163,7 @@ def _errors(scene, key, levels, values, quantity, norm, reference, times):
             elif k + 1 < n:
                 errors[k], scale[k] = abs(values[k] - values[k + 1]), abs(values[k + 1])
         return errors, scale
-    from .._mixture import size_classes
+    from ..model._mixture import size_classes
 
     for k, level in enumerate(levels):
         sc = scene.override({REFINE[key]: level}) if key in ("nz", "ns") else scene

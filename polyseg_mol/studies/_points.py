@@ -14,9 +14,9 @@ import itertools
 import json
 from dataclasses import dataclass
 
-from .._integrators import METHODS, get_integrator
-from .._scene import Scene
-from .._scene_fields import _DOTTED, _PATHS
+from ..integrators import METHODS, get_integrator
+from ..problem._fields import _DOTTED, _PATHS
+from ..problem._scene import Scene
 
 SOLVE_SETTINGS = ("method", "rtol", "atol", "steady_tol")
 

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._scene import Scene
+from ..problem._scene import Scene
 from ._executors import executor as make_executor
 from ._points import Point
 from ._worker import check_quantities
@@ -131,8 +131,8 @@ def stability(methods=DEFAULT_METHODS, scenes=None, *, timeout=60.0, workers=Non
     """
     import pandas as pd
 
-    from .._integrators import get_integrator
-    from .._progress import point_counter
+    from ..integrators import get_integrator
+    from ..io._progress import point_counter
 
     scenes = extreme_scenes() if scenes is None else dict(scenes)
     methods = list(methods)
@@ -166,7 +166,7 @@ def stability(methods=DEFAULT_METHODS, scenes=None, *, timeout=60.0, workers=Non
 
 def theoretical_cfl(limiter: str) -> float:
     """``1 / (1 + psi_max / 2)``: the TVD bound of forward Euler with ``limiter`` (1 for upwind)."""
-    from .._limiters import get_limiter
+    from ..model._limiters import get_limiter
 
     r = np.concatenate([np.linspace(0.0, 10.0, 100_001), np.geomspace(10.0, 1e6, 1001)])
     psi_max = float(np.max(get_limiter(limiter)(r, np)))
@@ -180,9 +180,9 @@ def _stable(scene, method, cfl, steps) -> bool:
     probe is a number of steps, not a run to ``t_end`` (whose predicted cost
     the integration loop would judge).
     """
-    from .._integrators import get_integrator
-    from .._integrators._loop import Run
-    from .._model import model_and_initial_state
+    from ..integrators import get_integrator
+    from ..integrators._loop import Run
+    from ..model._model import model_and_initial_state
 
     model, phi0 = model_and_initial_state(scene)
     stepper = get_integrator(method)(model)
@@ -208,7 +208,7 @@ def cfl_limits(limiters=None, *, scene=None, method="tvd", steps=200, tol=0.01, 
     """
     import pandas as pd
 
-    from .._limiters import LIMITERS
+    from ..model._limiters import LIMITERS
 
     base = extreme_scenes()["sharp layers"].replace(D=0.0, t_end=1e6) if scene is None else scene
     rows = []

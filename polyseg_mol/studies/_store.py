@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._files import written
+from ..io._files import written
 
 
 class PointStore:

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from .._scene import Scene
+from ..problem._scene import Scene
 from ._executors import executor as make_executor
 from ._points import expand, label
 from ._store import PointStore
@@ -86,7 +86,7 @@ def sweep(scene, vary, *, method="tvd", outputs=None, zip=False, workers=None, s
     loaded = sum(r is not None for r in records)
     todo = [k for k, r in enumerate(records) if r is None]
 
-    from .._progress import point_counter
+    from ..io._progress import point_counter
 
     bar = point_counter(len(points), progress, initial=loaded)
 

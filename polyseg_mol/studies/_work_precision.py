@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._integrators import get_integrator
 from ..exact._error import field_norms
+from ..integrators import get_integrator
 from ._sweep import sweep
 
 DEFAULT_RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
@@ -154,7 +154,7 @@ def work_precision(scene, methods, *, settings=None, reference=None, repeats=3, 
 
 
 def _weights(scene):
-    from .._mixture import size_classes
+    from ..model._mixture import size_classes
 
     return size_classes(scene).w
 
@@ -164,7 +164,7 @@ def _reference_state(scene, reference, solve_options):
     if reference is not None and hasattr(reference, "cell_averages"):
         return lambda t: reference.cell_averages(scene.nz, t)
     if reference is None:
-        from .. import solve
+        from .._solve import solve
 
         options = {k: v for k, v in solve_options.items() if k in ("steady_tol", "t_eval")}
         reference = solve(scene, **REFERENCE, **options)

@@ -101,8 +101,9 @@ def _every_second(report, t_end):
 def run_point(point, quantities: dict, report=None) -> dict:
     """Solve ``point`` and return ``{"status", "message", "stats", "values"}``; ``report(t, t_end)``,
     if given, hears of the run's progress about once a second."""
-    from .. import SolverError, solve
-    from .._scene import Scene
+    from .._solve import solve
+    from ..errors import SolverError
+    from ..problem._scene import Scene
 
     start = time.perf_counter()
     try:

@@ -1,0 +1,88 @@
+"""scipy's ``solve_ivp`` steppers: the baseline a user would otherwise pick.
+
+``scipy-bdf`` and ``scipy-radau`` get the Jacobian's sparsity pattern (scipy
+then groups columns for its finite differences); ``scipy-lsoda`` gets the
+bandwidths.  The RHS is the plain numpy one, counted at every call.  The
+integration loop drives scipy's ``OdeSolver`` one step at a time; outputs and
+the steady-state crossing come from each step's dense output.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+
+from ..linalg._jacobian import half_bandwidth, structure
+from ._backend import backend_option, resolve, rhs_function
+from ._base import Integrator, define
+from ._loop import StepFailure
+from ._options import max_steps, tolerances
+
+
+class ScipyIntegrator(Integrator):
+    """A ``scipy.integrate.OdeSolver`` class stepped by the integration loop.
+
+    Options
+    -------
+    rtol, atol : float
+        Tolerances (default 1e-6, 1e-12).
+    max_steps : int
+        Steps allowed over the whole run (default 1 000 000).
+    backend : {"auto", "numpy", "jax"}
+        Array library of the RHS; see :mod:`._backend`.
+    """
+
+    solver_class: ClassVar[str]
+    banded: ClassVar[bool] = False  # pass the bandwidths instead of the sparsity pattern
+    adaptive = True
+    options = (*tolerances(), max_steps(1_000_000), backend_option())
+
+    takes_forcing = True
+
+    def rhs(self, y, t=None):
+        return np.asarray(self._f(y, t))
+
+    def jacobian_structure(self) -> dict:
+        if self.banded:
+            band = half_bandwidth(self.model)
+            return {"lband": band, "uband": band}
+        return {"jac_sparsity": structure(self.model).pattern}
+
+    def start(self, y0, t_eval, t_end, steady_tol, run):
+        integrate = run.imported("scipy.integrate")
+        self.backend = resolve(self.model, self.settings["backend"])
+        self._f = rhs_function(self.model, self.backend, run, y0)
+        cls = getattr(integrate, self.solver_class)
+        self.solver = cls(lambda t, y: run.rhs(y, t), 0.0, y0, t_end, rtol=self.settings["rtol"],
+                          atol=self.settings["atol"], **self.jacobian_structure())
+        self.y = y0
+        self._dense = None
+        run.stats["rejected_steps"] = None  # not exposed by scipy's OdeSolver
+
+    def advance(self, t_next, budget):
+        message = self.solver.step()
+        stats = self.run.stats
+        stats["jac_evals"] = self.solver.njev
+        stats["linear_solves"] = getattr(self.solver, "nlu", None)
+        if self.solver.status == "failed":
+            raise StepFailure(message, "loosen rtol/atol or use a smooth limiter (vanalbada)",
+                              t=float(self.solver.t), kind="error_test")
+        self.t_old, self.t, self.y = float(self.solver.t_old), float(self.solver.t), self.solver.y
+        self._dense = None
+        return 1
+
+    def state_at(self, t):
+        if t == self.t:
+            return self.y
+        if self._dense is None:
+            self._dense = self.solver.dense_output()
+        return self._dense(t)
+
+
+ScipyBDF = define(ScipyIntegrator, "scipy-bdf", "scipy solve_ivp BDF with the Jacobian sparsity pattern "
+                  "(finite differences)", solver_class="BDF")
+ScipyRadau = define(ScipyIntegrator, "scipy-radau", "scipy solve_ivp Radau IIA with the Jacobian sparsity "
+                    "pattern (finite differences)", solver_class="Radau")
+ScipyLSODA = define(ScipyIntegrator, "scipy-lsoda", "scipy solve_ivp LSODA with the Jacobian bandwidths",
+                    solver_class="LSODA", banded=True)

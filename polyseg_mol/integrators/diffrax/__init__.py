@@ -1,0 +1,1 @@
+"""diffrax (JAX) solvers on the one RHS, compiled into one program per model skeleton."""

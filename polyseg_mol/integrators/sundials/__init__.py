@@ -1,0 +1,1 @@
+"""SUNDIALS CVODE and IDA (scikit-sundae) on the one RHS."""

@@ -1,0 +1,87 @@
+"""Stepping a SUNDIALS solver (scikit-sundae's CVODE or IDA) one internal step at a time.
+
+One-step mode lets the integration loop count steps, report progress and
+enforce its step budget; outputs and the steady-state crossing are
+interpolated by the solver inside its last step.  SUNDIALS' own per-call
+step cap does not apply in one-step mode, so none is passed.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from .._base import Integrator
+from .._loop import StepFailure
+
+KINDS = {-1: "steps", -3: "error_test", -4: "convergence"}  # SUNDIALS flag -> failure kind
+SUGGESTIONS = {
+    -1: "raise max_steps, or use an implicit method with an exact Jacobian",
+    -2: "loosen rtol/atol",
+    -3: "loosen rtol/atol, use a smooth limiter (vanalbada), or check the scene",
+    -4: "use a smooth limiter (vanalbada) or an exact Jacobian (cvode-sparse)",
+}
+
+# scikit-sundae warns whenever a sparse ``jacfn`` comes with the ``sparsity`` it needs to
+# allocate its matrix: the user's Jacobian is used, nothing is ignored.
+SPARSE_JACOBIAN_WARNING = "Custom sparse Jacobian approximation will be ignored"
+
+
+def build_quietly(cls, *args, **kwargs):
+    """``cls(*args, **kwargs)`` without scikit-sundae's misleading sparse-Jacobian warning."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=SPARSE_JACOBIAN_WARNING)
+        return cls(*args, **kwargs)
+
+
+def constraints(n_phi: int, settings) -> dict:
+    """The solver options that constrain the first ``n_phi`` unknowns (``phi``) to ``>= 0``.
+
+    SUNDIALS shrinks a step whose result would violate them and adjusts the
+    correction of the violating components; nothing happens where ``phi``
+    stays non-negative.
+    """
+    if not settings["nonnegative"]:
+        return {}
+    return {"constraints_idx": np.arange(n_phi), "constraints_type": np.ones(n_phi, dtype=int)}
+
+
+class SundialsIntegrator(Integrator):
+    """Common stepping of CVODE and IDA; subclasses build ``self.solver`` in ``start``.
+
+    ``n_state`` is the length of ``phi`` in the solver's state (IDA appends
+    the face means).
+    """
+
+    adaptive = True
+    count_solver_jacobians = False  # take jac_evals from the solver (its own DQ Jacobians)
+    exact_jacobian = False  # True where the Newton matrix is exact (its hint then suggests cvode-gmres)
+
+    def begin(self, solver, *initial):
+        self.solver = solver
+        solver.init_step(0.0, *initial)
+        self.n_state = self.model.n_unknowns
+        self.y = np.asarray(initial[0][: self.n_state])
+        stats = self.run.stats
+        stats["rejected_steps"] = None  # not exposed by scikit-sundae
+
+    def advance(self, t_next, budget):
+        res = self.solver.step(self.t_end, method="onestep", tstop=self.t_end)
+        if self.count_solver_jacobians:
+            self.run.stats["jac_evals"] = int(res.njev)
+        if not res.success:
+            hint = SUGGESTIONS.get(res.status, "loosen rtol/atol")
+            if res.status == -4 and self.exact_jacobian:
+                hint = "use a smooth limiter (vanalbada), or cvode-gmres"
+            raise StepFailure(res.message, hint, kind=KINDS.get(res.status))
+        t_new = float(res.t)
+        steps = int(t_new > self.t)
+        self.t_old, self.t = self.t, t_new
+        self.y = np.array(res.y[: self.n_state])
+        return steps
+
+    def state_at(self, t):
+        if t == self.t:
+            return self.y
+        return np.array(self.solver.step(t).y[: self.n_state])

@@ -1,0 +1,118 @@
+"""CVODE's linear solvers as strategies: each gives the scikit-sundae options it needs.
+
+- :class:`BandDQ`: SUNDIALS' banded difference-quotient Jacobian (no N x N
+  template: neither ``jacfn`` nor ``sparsity`` is passed with ``band``).
+- :class:`SparseExact`: the exact Jacobian from coloured forward-mode AD, as
+  CSC data for SuperLU_MT.
+- :class:`PreconditionedGMRES`: matrix-free GMRES with Jacobian-vector
+  products (JAX forward mode, or one-sided difference quotients of the numpy
+  RHS) and the size-separable banded preconditioner of
+  :mod:`polyseg_mol.linalg._preconditioner`.
+"""
+
+from __future__ import annotations
+
+import abc
+
+import numpy as np
+
+from ...linalg._jacobian import ColouredJacobian, half_bandwidth, structure
+from ...linalg._preconditioner import ROOT_EPS, SeparablePreconditioner
+from ...model._jax import compiled
+
+
+class LinearSolver(abc.ABC):
+    """How CVODE solves its Newton systems for one model."""
+
+    #: whether SUNDIALS computes the Jacobians itself (then it counts them)
+    solver_counts_jacobians = False
+    #: whether GMRES iterations are counted as ``linear_solves`` (else None)
+    counts_linear_solves = False
+
+    @abc.abstractmethod
+    def options(self, model, run, y0, settings, backend) -> dict:
+        """scikit-sundae options; compilations inside ``run.compiling()``.
+
+        ``backend`` is ``"numpy"`` or ``"jax"`` (see :mod:`._backend`).
+        """
+
+
+class BandDQ(LinearSolver):
+    solver_counts_jacobians = True
+
+    def options(self, model, run, y0, settings, backend):
+        band = half_bandwidth(model)
+        return dict(linsolver="band", lband=band, uband=band)
+
+
+class SparseExact(LinearSolver):
+    def options(self, model, run, y0, settings, backend):
+        st = structure(model)
+        jac = ColouredJacobian(model, st)
+        run.warm("jvp_batch", jac.csc_data, y0)
+        stats = run.stats
+
+        def jacfn(t, y, yp, JJ):
+            stats["jac_evals"] += 1
+            stats["rhs_evals"] += jac.n_colours
+            JJ[:] = jac.csc_data(y)
+
+        return dict(linsolver="sparse", sparsity=st.pattern, jacfn=jacfn)
+
+
+def difference_quotient(f):
+    """``J v ~ (f(y + sigma v, t) - f(y, t)) / sigma`` from ``fy = f(y, t)``: one RHS call.
+
+    ``sigma = sqrt(eps) (1 + |y|) / |v|`` (2-norms) perturbs ``y`` by a
+    relative ``sqrt(eps)``, which balances truncation and round-off for a
+    smooth ``f``.
+    """
+    def jv(y, fy, v, t):
+        norm_v = np.linalg.norm(v)
+        if norm_v == 0.0:
+            return np.zeros_like(v)
+        sigma = ROOT_EPS * (1.0 + np.linalg.norm(y)) / norm_v
+        return (f(y + sigma * v, t) - fy) / sigma
+
+    return jv
+
+
+class PreconditionedGMRES(LinearSolver):
+    counts_linear_solves = True
+
+    def options(self, model, run, y0, settings, backend):
+        import sksundae as sun
+
+        pre = SeparablePreconditioner(model, backend)
+        stats = run.stats
+        if backend == "jax":
+            jvp = compiled(model, "jvp")
+            run.warm("jvp", jvp, y0, y0)
+            run.warm("jvp_batch_decoupled", pre.setup, y0)
+            run.warm("banded", lambda: (pre.factor(0.1), pre.solve(y0)))
+
+            def jvsolve(t, y, yp, v, Jv):
+                stats["linear_solves"] += 1
+                Jv[:] = np.asarray(jvp(y, v))
+        else:
+            jv = difference_quotient(model.flat_tendency)
+
+            def jvsolve(t, y, yp, v, Jv):
+                stats["linear_solves"] += 1
+                stats["rhs_evals"] += 1
+                Jv[:] = jv(y, yp, v, t)
+
+        def psetup(t, y, yp, jok, jnew, gamma):
+            if not jok:  # otherwise the stored J_sep is refactored with the new gamma
+                pre.setup(y)
+                stats["jac_evals"] += 1
+                stats["rhs_evals"] += pre.evals_per_setup
+            jnew[0] = int(not jok)
+            pre.factor(gamma)
+
+        def psolve(t, y, yp, rvec, zvec, gamma, delta, lr):
+            zvec[:] = pre.solve(rvec)
+
+        return dict(linsolver="gmres", krylov_dim=settings["krylov_dim"],
+                    jactimes=sun.cvode.CVODEJacTimes(None, jvsolve),
+                    precond=sun.cvode.CVODEPrecond(psetup, psolve))

@@ -1,0 +1,88 @@
+"""SUNDIALS IDA (scikit-sundae) on the DAE form, with the sparse exact Jacobian.
+
+The face mean size (and density) are algebraic unknowns (see ``_dae``); the
+initial values are made consistent by IDA's ``calc_initcond`` from exact
+starting values.  SuperLU_MT factorises the O(N)-non-zero Jacobian.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ...linalg._dae import dae_form
+from .._loop import StepFailure
+from .._options import max_steps, tolerances
+from ._common import SundialsIntegrator, build_quietly
+
+#: SuperLU_MT (in scikit-sundae's SUNDIALS) allocates its factors once, for ``nnz(L + U)`` up to about
+#: this multiple of ``nnz(A)``, and exits the process when they need more.  Measured with the COLAMD
+#: fill of :meth:`~polyseg_mol.linalg._dae.DAEForm.lu_fill` on the paper scene: fills 17.7 (nz = 20,
+#: ns = 90) and 18.5 (200 x 80) run; 20.4 (100 x 90), 20.8 (400 x 90), 22.7 (100 x 100) and more exit.
+SUPERLU_MT_FILL = 20
+SAFE_LU_FILL = 19.0
+
+
+class IDA(SundialsIntegrator):
+    """``ida``: variable-order BDF on the DAE with the sparse exact Jacobian.
+
+    Before the solver is built, the fill of a sparse LU of the initial
+    Jacobian is measured; a system whose factors would not fit SuperLU_MT's
+    allocation (which ends the process instead of failing) is refused with a
+    :class:`~polyseg_mol.SolverError` that suggests ``cvode-gmres``.
+
+    Options
+    -------
+    rtol, atol : float
+        Tolerances (default 1e-6, 1e-12).
+    max_steps : int
+        Internal steps allowed over the whole run (default 1 000 000).
+
+    No ``nonnegative`` option as for CVODE: scikit-sundae's IDA rejects a
+    constraint vector on the ``phi`` part of this DAE (``IDASetConstraints``:
+    illegal values), and the trial ended in a segmentation fault.
+    """
+
+    name = "ida"
+    description = ("SUNDIALS IDA on the DAE with face mean sizes as algebraic unknowns, "
+                   "exact sparse Jacobian")
+    options = (*tolerances(), max_steps(1_000_000))
+    backend = "jax"
+    exact_jacobian = True
+
+    @classmethod
+    def unsupported(cls, model, settings):
+        if sum(t.couples_sizes for t in model.terms) != 1:
+            return ("the DAE form carries the face means of the segregation term, and this model "
+                    "has none (one size class of one density, or C = 0); use cvode")
+        return None
+
+    def start(self, y0, t_eval, t_end, steady_tol, run):
+        sun = run.imported("sksundae")
+        stats = run.stats
+        run.jax()
+        dae = dae_form(self.model)
+        yy0, yp0 = dae.initial_state(y0.reshape(self.shape))
+        fill = dae.lu_fill(yy0)
+        if fill > SAFE_LU_FILL:
+            raise StepFailure(
+                f"the sparse LU of the DAE Jacobian ({dae.n} unknowns, {dae.nnz} non-zeros) fills to "
+                f"{fill:.1f} times its non-zeros, beyond the {SUPERLU_MT_FILL}x that SuperLU_MT allocates; "
+                "it would end the process when that runs out, so the run is refused",
+                "use cvode-gmres (matrix-free, O(N) memory) or fewer size classes", t=0.0)
+        run.warm("dae-residual", dae.residual_jit, yy0, yp0)
+        run.warm("dae-jacobian", dae.jacobian_data, yy0, 1.0)
+
+        def resfn(t, y, yp, res):
+            stats["rhs_evals"] += 1
+            res[:] = np.asarray(dae.residual_jit(y, yp))
+
+        def jacfn(t, y, yp, res, cj, JJ):
+            stats["jac_evals"] += 1
+            stats["rhs_evals"] += dae.n_jvps
+            JJ[:] = dae.jacobian_data(np.array(y), cj)
+
+        solver = build_quietly(sun.ida.IDA, resfn, rtol=self.settings["rtol"], atol=self.settings["atol"],
+                               linsolver="sparse", sparsity=dae.pattern, jacfn=jacfn,
+                               algebraic_idx=np.arange(dae.n_phi, dae.n), calc_initcond="yp0")
+        self.begin(solver, yy0, yp0)
+        stats["linear_solves"] = None

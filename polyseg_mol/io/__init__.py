@@ -1,0 +1,1 @@
+"""Files: atomic writes, netCDF, figures and progress reporting."""

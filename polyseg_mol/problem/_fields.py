@@ -1,0 +1,105 @@
+"""Scene field names (dotted TOML paths) and the validators that name them in errors."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import SceneError
+
+# field name -> (TOML section, TOML key); None section = top level.
+_PATHS: dict[str, tuple[str | None, str]] = {
+    "name": (None, "name"),
+    "description": (None, "description"),
+    "nz": ("grid", "nz"),
+    "s_min": ("sizes", "s_min"),
+    "s_max": ("sizes", "s_max"),
+    "ns": ("sizes", "ns"),
+    "sizes": ("sizes", "values"),
+    "mixture": ("mixture", "kind"),
+    "fractions": ("mixture", "fractions"),
+    "layers": ("mixture", "layers"),
+    "phi": ("mixture", "phi"),
+    "normalise": ("mixture", "normalise"),
+    "C": ("physics", "C"),
+    "D": ("physics", "D"),
+    "density": ("physics", "density"),
+    "theta": ("physics", "theta"),
+    "mu_c": ("physics", "mu_c"),
+    "k": ("physics", "k"),
+    "shear": ("physics", "shear"),
+    "t_end": ("time", "t_end"),
+    "outputs": ("time", "outputs"),
+    "limiter": ("numerics", "limiter"),
+    "flux": ("numerics", "flux"),
+    "manufactured": ("verification", "manufactured"),
+}
+_DOTTED = {f"{sec}.{key}" if sec else key: field for field, (sec, key) in _PATHS.items()}
+_BIN_FIELDS = ("s_min", "s_max", "ns")
+
+
+#: largest values: cells in z (beyond, one field of phi would not fit in memory); the end time (the
+#: paper's runs end at t ~ 25; beyond, step counts t_end / dt overflow)
+MAXIMA = {"nz": 10**7, "t_end": 1e9}
+
+
+def _dotted(field: str) -> str:
+    sec, key = _PATHS[field]
+    return f"{sec}.{key}" if sec else key
+
+
+def _fail(field: str, message: str) -> SceneError:
+    return SceneError(f"{_dotted(field)}: {message}")
+
+
+def _number(field, value, *, positive=False, nonneg=False, allow_none=False):
+    if value is None and allow_none:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise _fail(field, f"must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise _fail(field, f"must be finite, got {value!r}")
+    if positive and value <= 0:
+        raise _fail(field, f"must be > 0, got {value!r}")
+    if nonneg and value < 0:
+        raise _fail(field, f"must be >= 0, got {value!r}")
+    if value > MAXIMA.get(field, math.inf):
+        raise _fail(field, f"must be <= {MAXIMA[field]:g}, got {value!r}")
+    return value
+
+
+def _integer(field, value, minimum, allow_none=False):
+    if value is None and allow_none:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise _fail(field, f"must be an integer, got {value!r}")
+    maximum = MAXIMA.get(field)
+    if value < minimum or (maximum is not None and value > maximum):
+        bounds = f">= {minimum}" if maximum is None else f"in [{minimum}, {maximum:.0e}]"
+        raise _fail(field, f"must be an integer {bounds}, got {value!r}")
+    return int(value)
+
+
+def _mapping(what, value):
+    """``value`` if it is a mapping, else a SceneError naming ``what``."""
+    from collections.abc import Mapping
+
+    if not isinstance(value, Mapping):
+        raise SceneError(f"{what}: expected a mapping, got {type(value).__name__}")
+    return value
+
+
+def _numbers(field, value, allow_none=True, **kw):
+    if value is None and allow_none:
+        return None
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+        raise _fail(field, f"must be a list of numbers, got {value!r}")
+    return tuple(_number(field, v, **kw) for v in value)
+
+
+def _choice(field, value, allowed):
+    if value not in allowed:
+        raise _fail(field, f"unknown value {value!r}; choose one of {', '.join(allowed)}")
+    return value
