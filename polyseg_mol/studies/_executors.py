@@ -44,7 +44,7 @@ class InProcess:
 def _serve(conn, quantities, reports):
     """A worker process: say it is ready (imports done), then run points from ``conn`` until None;
     with ``reports``, send ``("progress", t, t_end)`` about once a second while a point runs."""
-    import polyseg_mol  # noqa: F401 -- before "ready", so that a point's time is its own
+    from .._solve import solve  # noqa: F401 -- what run_point needs, before "ready", so a point's time is its own
 
     report = (lambda t, t_end: conn.send(("progress", float(t), float(t_end)))) if reports else None
     try:
