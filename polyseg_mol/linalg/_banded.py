@@ -6,8 +6,7 @@ Lane ``j`` of ``(nz, lanes)`` arrays is the system
 
 entries reaching past either end being zero.  One ``lax.scan`` over ``i``
 eliminates every lane at once, ``nz`` vector steps where LAPACK's banded
-solver (``gbtrs``) takes ``nz * lanes`` scalar steps, each with a BLAS call:
-measured at nz = 200 and 40 lanes, 0.14 ms against 0.36 ms per solve.
+solver (``gbtrs``) takes ``nz * lanes`` scalar steps, each with a BLAS call.
 
 Without pivoting the elimination is stable for column diagonally dominant
 matrices, which ``I - gamma J`` is for a conservative upwind operator ``J``;

@@ -54,12 +54,11 @@ class SeparablePreconditioner:
 
     With ``backend="numpy"`` nothing is compiled: ``J_sep`` comes from
     coloured differences of the numpy face fluxes and ``P`` is factored and
-    solved by LAPACK.  On the scene of ``bench_integrators.py`` (rtol 1e-5)
-    these differences cost cvode-gmres 162 steps against 146 with the AD
-    values (``comparisons/bench_startup.py --switch``); the likely cause is
-    that the limited reconstruction is not differentiable where neighbouring
-    cells are equal, and there no difference quotient is the derivative AD
-    takes.
+    solved by LAPACK.  These differences make a slightly weaker
+    preconditioner than the AD values, so cvode-gmres may take a few more
+    steps: the limited reconstruction is not differentiable where
+    neighbouring cells are equal, and there no difference quotient is the
+    derivative AD takes.
 
     ``evals_per_setup`` counts one :meth:`setup` in RHS-call equivalents.
     """
