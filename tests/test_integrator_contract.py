@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import polyseg_mol as pm
+from polyseg_mol import integrators
 from polyseg_mol.integrators import STAT_KEYS
 from polyseg_mol.integrators._scipy import ScipyBDF
 from polyseg_mol.model._model import model_and_initial_state
@@ -34,6 +35,14 @@ def test_registry_is_exactly_the_shipped_methods():
         assert cls.adaptive == (name not in EXPLICIT)
         assert {"max_steps"} <= set(cls.defaults())
         assert ({"rtol", "atol"} <= set(cls.defaults())) == cls.adaptive
+
+
+def test_registration_order_is_the_listing_order():
+    """``polyseg methods`` and the docs list the methods in registration order."""
+    assert list(pm.METHODS) == [
+        "tvd", "tvd-ssprk2", "tvd-ssprk3", "tvd-jax", "tvd-ssprk2-jax", "tvd-ssprk3-jax",
+        "cvode", "cvode-sparse", "cvode-gmres", "ida", "scipy-bdf", "scipy-radau", "scipy-lsoda",
+        "diffrax-kvaerno5", "diffrax-kencarp4", "diffrax-tsit5"]
 
 
 def test_registry_is_read_only():
@@ -199,3 +208,62 @@ def test_concurrent_runs_keep_their_own_progress(methods, solved):
         assert seen[k] and seen[k][-1] == scenes[k].t_end
         assert max(seen[k]) <= scenes[k].t_end  # no time of the other run (t_end 3 vs 2)
     assert any(t > scenes[1].t_end for t in seen[0])
+
+
+def _forward_euler_class():
+    """A third-party integrator, written against the public contract only: forward Euler at a
+    fixed step, landing on the outputs, with the state between steps interpolated linearly."""
+
+    class ForwardEuler(integrators.Integrator):
+        name = "test-forward-euler"
+        description = "forward Euler at a fixed step (defined in a test)"
+        options = (integrators.Real("dt", 0.01, "step size", low=0.0), integrators.max_steps(10_000))
+
+        def start(self, phi0, t_eval, t_end, steady_tol, run):
+            self.y = self.y_old = phi0
+
+        def advance(self, t_next, budget):
+            t_new = min(self.t + self.settings["dt"], t_next)
+            if t_next - t_new < 1e-12 * t_next:  # land on the output instead of a sliver short of it
+                t_new = t_next
+            self.y_old, self.y = self.y, self.y + (t_new - self.t) * self.run.rhs(self.y, self.t)
+            self.t_old, self.t = self.t, t_new
+            return 1
+
+        def state_at(self, t):
+            if t == self.t:
+                return self.y
+            theta = (t - self.t_old) / (self.t - self.t_old)
+            return self.y_old + theta * (self.y - self.y_old)
+
+    return ForwardEuler
+
+
+def test_an_integrator_defined_outside_the_package_solves_through_solve(solved):
+    cls = _forward_euler_class()
+    try:
+        assert pm.METHODS["test-forward-euler"] is cls
+        assert not (cls.adaptive or cls.newton or cls.compiled or cls.takes_forcing)  # the plain defaults
+        scene = pm.Scene(**SMALL)
+        result = pm.solve(scene, method="test-forward-euler", dt=0.005)
+        with pytest.raises(ValueError, match="option 'dt' of method 'test-forward-euler'"):
+            pm.solve(scene, method="test-forward-euler", dt=-1.0)
+    finally:
+        assert integrators.unregister("test-forward-euler") is cls
+    assert "test-forward-euler" not in pm.METHODS and list(pm.METHODS)[-1] == "diffrax-tsit5"
+    with pytest.raises(ValueError, match="unknown method 'test-forward-euler'"):
+        pm.solve(scene, method="test-forward-euler")
+    assert result.method == "test-forward-euler" and result.backend == "numpy"
+    np.testing.assert_array_equal(result.t, scene.output_times)
+    assert result.stats["steps"] == 100 and result.stats["rhs_evals"] == 100
+    assert result.invariants["mass_error"] < 1e-13 and result.invariants["partition_error"] < 1e-13  # any steps
+    reference = solved(scene)  # tvd: forward Euler too, at its own stable step
+    assert 0 < np.max(np.abs(result.phi - reference.phi)) < 0.02
+
+
+def test_the_package_methods_cannot_be_unregistered():
+    with pytest.raises(ValueError, match="'tvd' is one of polyseg_mol's own methods"):
+        integrators.unregister("tvd")
+    with pytest.raises(ValueError, match="unknown method 'nope'"):
+        integrators.unregister("nope")
+    assert "tvd" in pm.METHODS

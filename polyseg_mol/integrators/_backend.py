@@ -2,13 +2,13 @@
 
 A method that needs only the RHS (``cvode``, the ``scipy-*`` steppers) or
 the RHS and Jacobian-vector products (``cvode-gmres``) can evaluate them with
-numpy or with programs compiled by JAX.  A compiled RHS is 2-3x faster per
-call, but a fresh process first pays for importing JAX (about 2 s on a
-2-core machine) and for compiling or loading its programs (0.3-6 s), which
-is more than a whole solve of a small system costs.  ``backend="auto"``
-therefore uses numpy below :data:`JAX_FROM_UNKNOWNS` unknowns and JAX from
-there on; ``"numpy"`` and ``"jax"`` force either.  ``docs/integrators.md``
-gives the measurements behind the switch.
+numpy or with programs compiled by JAX.  A compiled RHS is faster per
+call, but a fresh process first pays for importing JAX and for compiling or
+loading its programs, which is more than a whole solve of a small system
+costs.  ``backend="auto"`` therefore uses numpy below
+:data:`JAX_FROM_UNKNOWNS` unknowns and JAX from there on; ``"numpy"`` and
+``"jax"`` force either.  ``docs/integrators.md`` gives the measurements
+behind the switch.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from ._options import Choice
 #: unknowns (nz * ns) from which ``backend="auto"`` compiles with JAX
 JAX_FROM_UNKNOWNS = 100_000
 
+#: values of the ``backend`` option
 BACKENDS = ("auto", "numpy", "jax")
 
 

@@ -1,26 +1,8 @@
-"""The integrator contract, the registry of methods, and the one integration loop's inputs.
+"""The integrator base class and the registry of method names.
 
-An integrator class
-
-1. names its method (``name``), says what it is (``description``) and
-   whether it controls its error (``adaptive``: then it takes ``rtol`` and
-   ``atol``); defining ``name`` on a subclass registers it in
-   :data:`~polyseg_mol.METHODS`;
-2. declares its ``options`` (:mod:`._options`); the constructor validates
-   them and, through :meth:`Integrator.unsupported`, whether the method can
-   serve the model at all, before any work;
-3. implements the stepping contract that :func:`._loop.integrate` drives:
-   :meth:`~Integrator.start` (set up; compilations inside
-   ``run.compiling()``), :meth:`~Integrator.advance` (one or more steps
-   towards ``t_end``, returning the number of steps taken, raising
-   :class:`._loop.StepFailure` on failure) and :meth:`~Integrator.state_at`
-   (the state at a time inside what the last ``advance`` covered);
-   optionally :meth:`~Integrator.criterion` and
-   :meth:`~Integrator.crossing` for the steady-state stop.
-
-The loop owns the outputs, the steady-state stop, ``max_steps``, the NaN
-and Inf check, progress, the statistics and :class:`~polyseg_mol.SolverError`;
-it sets ``self.run`` (:class:`._loop.Run`) and ``self.t_end`` before ``start``.
+:class:`Integrator` is the contract every method implements (the package
+docstring of :mod:`polyseg_mol.integrators` walks through it); defining
+``name`` on a subclass registers it in :data:`METHODS`.
 """
 
 from __future__ import annotations
@@ -41,35 +23,106 @@ METHODS = types.MappingProxyType(_REGISTRY)
 
 
 def get_integrator(method) -> type[Integrator]:
-    """The integrator class serving ``method``; a ``ValueError`` lists the valid names."""
+    """The integrator class registered as ``method``.
+
+    Parameters
+    ----------
+    method : str
+        A key of :data:`METHODS`.
+
+    Returns
+    -------
+    type[Integrator]
+
+    Raises
+    ------
+    ValueError
+        ``method`` is not registered; the message lists the valid names.
+    """
     try:
         return METHODS[method]
     except (KeyError, TypeError):
         raise ValueError(f"method: unknown method {method!r}; choose one of {', '.join(METHODS)}") from None
 
 
-def define(base, name, description, **attributes) -> type[Integrator]:
-    """The registered subclass of ``base`` serving method ``name`` (e.g. ``tvd-ssprk3`` -> ``TvdSsprk3``)."""
-    class_name = "".join(part.capitalize() for part in name.split("-"))
-    return type(class_name, (base,), {"__module__": base.__module__, "__qualname__": class_name,
-                                      "name": name, "description": description, **attributes})
+def unregister(name: str) -> type[Integrator]:
+    """Remove the method ``name`` defined outside this package from :data:`METHODS`; return its class.
+
+    Defining a class with a ``name`` registers it, and a second class of the
+    same name is refused.  A method defined in a notebook cell that is run
+    again, or in a test, is removed with this before it is defined anew or
+    when it is done with.  The package's own methods cannot be removed.
+
+    Raises
+    ------
+    ValueError
+        ``name`` is not registered, or is one of the package's own methods.
+    """
+    cls = get_integrator(name)
+    if cls.__module__.split(".")[0] == __name__.split(".")[0]:
+        raise ValueError(f"method {name!r} is one of polyseg_mol's own methods and cannot be unregistered")
+    return _REGISTRY.pop(name)
 
 
 class Integrator(abc.ABC):
-    """Base class of the integrators: one instance integrates one run."""
+    """Base class of the integrators: one instance integrates one run of one model.
 
-    #: method name (subclasses that define it are registered)
+    A subclass that sets ``name`` is registered in :data:`METHODS`; one
+    without (an abstract family, or a variant for a test) is not.  The
+    constructor validates the options against :attr:`options` and asks
+    :meth:`unsupported` whether the method can serve ``model``, both before
+    any work.
+
+    Parameters
+    ----------
+    model : Model
+        The model whose tendency is integrated.
+    **options
+        Values of the declared :attr:`options`; the others take their defaults.
+
+    Attributes
+    ----------
+    name : str
+        Method name, the key in :data:`METHODS` (class attribute).
+    description : str
+        One line for ``polyseg methods`` (class attribute).
+    options : tuple of Option
+        Declared options; every method declares ``max_steps``, and an
+        adaptive one ``rtol`` and ``atol`` (class attribute).
+    adaptive : bool
+        The method controls its local error and takes ``rtol`` and
+        ``atol``; the loop then also watches it for stagnation.
+    newton : bool
+        The method solves implicit stages by Newton's method (or its chord
+        variant); the failure analysis then looks for what misleads Newton.
+    takes_forcing : bool
+        The method passes the time to a numpy RHS, as the time-dependent
+        forcing of a manufactured scene needs; the others refuse such a scene.
+    compiled : bool
+        The time loop or the stages run inside a program compiled by JAX,
+        not step by step from Python.
+    exact_jacobian : bool
+        The Newton matrix is built from the exact Jacobian (automatic
+        differentiation), not from difference quotients or an approximation.
+    backend : str
+        ``"numpy"`` or ``"jax"``: the array library of the RHS; a method with
+        a ``backend`` option sets it in :meth:`start`.
+    settings : dict
+        Option name -> value of this run (instance attribute).
+    run : Run
+        The run's statistics and compile timing, set by the loop before
+        :meth:`start` (instance attribute).
+    """
+
     name: ClassVar[str]
-    #: one line for ``polyseg methods``
     description: ClassVar[str]
-    #: True when the method controls its error (it takes rtol and atol)
-    adaptive: ClassVar[bool] = False
-    #: declared options
     options: ClassVar[tuple[Option, ...]] = ()
-    #: array library of the RHS, "numpy" or "jax" (set in ``start`` where an option picks it)
-    backend: ClassVar[str] = "numpy"
-    #: True when the method passes the time to a numpy RHS, as a manufactured scene's forcing needs
+    adaptive: ClassVar[bool] = False
+    newton: ClassVar[bool] = False
     takes_forcing: ClassVar[bool] = False
+    compiled: ClassVar[bool] = False
+    exact_jacobian: ClassVar[bool] = False
+    backend: ClassVar[str] = "numpy"
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -93,15 +146,20 @@ class Integrator(abc.ABC):
         self.shape = (model.nz, model.ns)
         self.t = self.t_old = self.t_end = 0.0
         self.y = None
+        self._criterion_seen = None
 
     @classmethod
     def defaults(cls) -> dict:
-        """Option name -> default."""
+        """Option name -> default, of every declared option."""
         return {o.name: o.default for o in cls.options}
 
     @classmethod
     def unsupported(cls, model, settings) -> str | None:
-        """Why this method cannot serve ``model`` with ``settings``, or None."""
+        """Why this method cannot serve ``model`` with ``settings``, or None.
+
+        Override to refuse a model before any work (the constructor raises a
+        ``ValueError`` with the reason); by default every model is served.
+        """
         return None
 
     def _forcing_unsupported(self, model) -> str | None:
@@ -112,7 +170,30 @@ class Integrator(abc.ABC):
                 f"RHS{' on jax' if self.takes_forcing else ''}; use one of {', '.join(takers)} (numpy backend)")
 
     def integrate(self, phi0, t_eval, t_end, *, steady_tol=None, progress=None):
-        """Integrate from 0 to ``t_end``; a :class:`._loop.RawSolution`."""
+        """Integrate from ``t = 0`` to ``t_end`` through the one integration loop.
+
+        Parameters
+        ----------
+        phi0 : ndarray
+            Initial state, ``(nz, ns)`` or flat.
+        t_eval : array_like
+            Output times, increasing, within ``[0, t_end]``.
+        t_end : float
+            End time.
+        steady_tol : float, optional
+            Stop where ``int int |dphi/dt| dz ds`` falls to this value.
+        progress : callable, optional
+            ``progress(t, dt)``, called after every call of :meth:`advance`.
+
+        Returns
+        -------
+        RawSolution
+
+        Raises
+        ------
+        SolverError
+            The method could not reach ``t_end``.
+        """
         from ._loop import integrate
 
         return integrate(self, phi0, t_eval, t_end, steady_tol=steady_tol, progress=progress)
@@ -120,18 +201,61 @@ class Integrator(abc.ABC):
     # -- the stepping contract ----------------------------------------------------
     @abc.abstractmethod
     def start(self, phi0, t_eval, t_end, steady_tol, run) -> None:
-        """Set up the run from the flat state ``phi0``; sets ``self.y``."""
+        """Set up the run; sets ``self.y`` to the flat initial state.
+
+        Parameters
+        ----------
+        phi0 : ndarray
+            Flat initial state (length ``nz * ns``), finite.
+        t_eval : ndarray
+            Output times (a method that computes them itself may use them).
+        t_end : float
+            End time (also ``self.t_end``).
+        steady_tol : float or None
+            The steady-state stop, or None.
+        run : Run
+            The run (also ``self.run``): count work in ``run.stats`` and wrap
+            one-off costs (imports, compilation) in ``run.compiling(label)``.
+        """
 
     @abc.abstractmethod
     def advance(self, t_next, budget) -> int:
-        """Step towards ``t_end``; ``t_next`` is the next output time (adapters that
-        land on outputs stop there), ``budget`` the steps left.  Updates ``self.t``,
-        ``self.t_old`` (the start of the last internal step) and ``self.y``;
-        returns the number of steps taken."""
+        """Take one or more steps towards ``self.t_end``.
+
+        Updates ``self.t``, ``self.t_old`` (the start of the last internal
+        step) and ``self.y``.
+
+        Parameters
+        ----------
+        t_next : float
+            The next output time; a method that lands on outputs stops there.
+        budget : int
+            Steps left of ``max_steps``.
+
+        Returns
+        -------
+        int
+            The number of steps taken.
+
+        Raises
+        ------
+        StepFailure
+            The step failed; the loop turns it into a ``SolverError``.
+        """
 
     @abc.abstractmethod
     def state_at(self, t) -> np.ndarray:
-        """The flat state at ``t`` in ``[self.t_old, self.t]`` or at an output time landed on."""
+        """The flat state at ``t`` in ``[self.t_old, self.t]``, or at an output time landed on.
+
+        Parameters
+        ----------
+        t : float
+
+        Returns
+        -------
+        ndarray
+            Flat state, length ``nz * ns``.
+        """
 
     def last_step(self) -> float | None:
         """The size of the last internal step, or None where it is not known or did not advance t."""
@@ -149,7 +273,7 @@ class Integrator(abc.ABC):
 
     def criterion_seen(self) -> float | None:
         """The criterion at ``self.t`` if the step already evaluated it, else None (no new work)."""
-        seen = getattr(self, "_criterion_seen", None)
+        seen = self._criterion_seen
         return seen[1] if seen is not None and seen[0] == self.t else None
 
     def crossing(self, tol) -> float | None:

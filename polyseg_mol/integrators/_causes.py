@@ -12,9 +12,8 @@ import numpy as np
 
 #: rtol below which float64 cannot resolve the error it asks for
 FLOAT64_RTOL = 1e3 * np.finfo(float).eps
-#: what to try where sharp fronts meet a limited reconstruction under Newton's method: on the
-#: stability set's eight D = 0 failures of ida, cvode-sparse and diffrax-kvaerno5 with superbee,
-#: upwind passed on 6, vanalbada on 1, minmod on none (docs/integrators.md)
+#: what to try where sharp fronts meet a limited reconstruction under Newton's method: of the
+#: limiters, upwind recovers most of the stability set's D = 0 failures (docs/integrators.md)
 UPWIND_HINT = "set numerics.limiter = upwind (first order, nothing switches at the fronts) or add diffusion"
 
 
@@ -32,8 +31,8 @@ def sharp_fronts(model) -> bool:
 
 
 def uses_newton(stepper) -> bool:
-    """Whether the method solves implicit stages by Newton's method (every adaptive one but tsit5)."""
-    return stepper.adaptive and stepper.name != "diffrax-tsit5"
+    """Whether the method solves implicit stages by Newton's method (its declared ``newton``)."""
+    return stepper.newton
 
 
 def _culprits(stepper, newton: bool) -> list[str]:

@@ -37,6 +37,7 @@ from ..errors import SolverError
 from ..model._jax import CACHE_EVENTS
 from ._causes import likely_cause, newton_hint
 
+#: the statistics of every run, in :attr:`RawSolution.stats` and ``Result.stats`` (module docstring)
 STAT_KEYS = ("steps", "rejected_steps", "rhs_evals", "jac_evals", "linear_solves",
              "wall_time", "compile_time", "cache_hits", "cache_misses", "min_phi")
 
@@ -54,7 +55,26 @@ def empty_stats() -> dict:
 
 
 class StepFailure(Exception):
-    """Raised by an integrator's ``advance``: why it stopped, and what to try."""
+    """Raised by an integrator's ``start`` or ``advance``: why it stopped, and what to try.
+
+    The loop turns it into a :class:`~polyseg_mol.SolverError` with the
+    run's statistics and, where ``kind`` is given, the likely cause.
+
+    Parameters
+    ----------
+    reason : str
+        What went wrong, in words.
+    suggestion : str
+        What to try instead.
+    t : float, optional
+        The time reached, where it differs from the integrator's ``t``.
+    steps : int, optional
+        Steps taken in the failing call and not yet returned to the loop.
+    kind : str, optional
+        ``"error_test"``, ``"convergence"``, ``"stagnation"``,
+        ``"nonfinite"``, ``"explicit_cost"`` or ``"steps"``: the failure's
+        kind, from which the cause is inferred.
+    """
 
     def __init__(self, reason, suggestion, t=None, steps=0, kind=None):
         super().__init__(reason)
@@ -63,10 +83,26 @@ class StepFailure(Exception):
 
 @dataclass
 class RawSolution:
-    """What the loop returns: times, flat states (nt, N), stats, steady time,
-    the compile time by program (``{"rhs": 0.4, "import jax": 2.1, ...}``) and,
-    when a steady stop was asked for and not reached, the smallest criterion
-    value seen at a step's end and its time (``closest_steady``)."""
+    """What the integration loop returns; :func:`polyseg_mol.solve` turns it into a ``Result``.
+
+    Attributes
+    ----------
+    t : ndarray
+        Output times, ``(nt,)``; the steady-state time last where the run stopped there.
+    y : ndarray
+        Flat states at ``t``, ``(nt, nz * ns)``.
+    stats : dict
+        :data:`STAT_KEYS` -> count or seconds (None where the method does not expose it).
+    t_steady : float or None
+        Where the steady-state criterion fell to ``steady_tol``.
+    compile_times : dict
+        Program label -> seconds of ``compile_time`` (``{"rhs": ..., "import jax": ...}``).
+    backend : str
+        ``"numpy"`` or ``"jax"``: the array library of the RHS.
+    closest_steady : tuple of float, or None
+        ``(criterion, t)``: the smallest criterion seen at a step's end, when a
+        steady stop was asked for and not reached.
+    """
 
     t: np.ndarray
     y: np.ndarray
@@ -78,8 +114,17 @@ class RawSolution:
 
 
 class Run:
-    """The per-run state an integrator sees: statistics, the counted RHS, compile timing,
-    and the run's progress callback, ``progress(t, dt)``."""
+    """The per-run state an integrator sees as ``self.run``.
+
+    Attributes
+    ----------
+    stats : dict
+        The run's statistics (:data:`STAT_KEYS`); an integrator adds its counts.
+    compile_times : dict
+        Program label -> seconds spent in :meth:`compiling`.
+    progress : callable or None
+        The run's progress callback, ``progress(t, dt)``.
+    """
 
     def __init__(self, stepper, progress):
         self.stats = empty_stats()

@@ -15,14 +15,16 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class Option(abc.ABC):
-    """One option of an integrator.
+    """One option of an integrator (abstract: a subclass says what it accepts).
 
     Parameters
     ----------
     name : str
+        The keyword of :func:`polyseg_mol.solve` that sets it.
     default : object
+        The value where none is given.
     doc : str
-        One line for ``polyseg methods`` and the docs.
+        One line for the docs.
     """
 
     name: str
@@ -46,12 +48,23 @@ class Option(abc.ABC):
         return self.convert(value)
 
     def convert(self, value):
+        """``value``, already accepted, in the option's type (unchanged by default)."""
         return value
 
 
 @dataclass(frozen=True)
 class Real(Option):
-    """A finite real number in ``(low, high)``; ``closed_high`` includes ``high``."""
+    """A finite real number in ``(low, high)``, or ``(low, high]`` with ``closed_high``.
+
+    Parameters
+    ----------
+    name, default, doc
+        As for :class:`Option`.
+    low, high : float
+        Exclusive lower bound and upper bound (default unbounded).
+    closed_high : bool
+        Whether ``high`` itself is allowed (default False).
+    """
 
     low: float = -math.inf
     high: float = math.inf
@@ -72,7 +85,15 @@ class Real(Option):
 
 @dataclass(frozen=True)
 class Integer(Option):
-    """An integer of at least ``minimum``."""
+    """An integer of at least ``minimum`` (booleans are refused).
+
+    Parameters
+    ----------
+    name, default, doc
+        As for :class:`Option`.
+    minimum : int
+        The smallest value allowed (default 0).
+    """
 
     minimum: int = 0
 
@@ -89,7 +110,15 @@ class Integer(Option):
 
 @dataclass(frozen=True)
 class Choice(Option):
-    """One of ``choices``."""
+    """One of the strings ``choices``.
+
+    Parameters
+    ----------
+    name, default, doc
+        As for :class:`Option`.
+    choices : tuple of str
+        The values allowed.
+    """
 
     choices: tuple = ()
 
@@ -103,7 +132,13 @@ class Choice(Option):
 
 @dataclass(frozen=True)
 class Flag(Option):
-    """True or False."""
+    """True or False (nothing else, not even 0 or 1).
+
+    Parameters
+    ----------
+    name, default, doc
+        As for :class:`Option`.
+    """
 
     def accepts(self, value) -> bool:
         return isinstance(value, bool)

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..linalg._jacobian import half_bandwidth, structure
 from ._backend import backend_option, resolve, rhs_function
-from ._base import Integrator, define
+from ._base import Integrator
 from ._loop import StepFailure
 from ._options import max_steps, tolerances
 
@@ -33,12 +33,14 @@ class ScipyIntegrator(Integrator):
         Array library of the RHS; see :mod:`._backend`.
     """
 
+    #: name of the ``scipy.integrate.OdeSolver`` class
     solver_class: ClassVar[str]
-    banded: ClassVar[bool] = False  # pass the bandwidths instead of the sparsity pattern
+    #: pass the Jacobian's bandwidths instead of its sparsity pattern
+    banded: ClassVar[bool] = False
     adaptive = True
-    options = (*tolerances(), max_steps(1_000_000), backend_option())
-
+    newton = True
     takes_forcing = True
+    options = (*tolerances(), max_steps(1_000_000), backend_option())
 
     def rhs(self, y, t=None):
         return np.asarray(self._f(y, t))
@@ -80,9 +82,26 @@ class ScipyIntegrator(Integrator):
         return self._dense(t)
 
 
-ScipyBDF = define(ScipyIntegrator, "scipy-bdf", "scipy solve_ivp BDF with the Jacobian sparsity pattern "
-                  "(finite differences)", solver_class="BDF")
-ScipyRadau = define(ScipyIntegrator, "scipy-radau", "scipy solve_ivp Radau IIA with the Jacobian sparsity "
-                    "pattern (finite differences)", solver_class="Radau")
-ScipyLSODA = define(ScipyIntegrator, "scipy-lsoda", "scipy solve_ivp LSODA with the Jacobian bandwidths",
-                    solver_class="LSODA", banded=True)
+class ScipyBDF(ScipyIntegrator):
+    """``scipy-bdf``: scipy's variable-order BDF, finite-difference Jacobian on the sparsity pattern."""
+
+    name = "scipy-bdf"
+    description = "scipy solve_ivp BDF with the Jacobian sparsity pattern (finite differences)"
+    solver_class = "BDF"
+
+
+class ScipyRadau(ScipyIntegrator):
+    """``scipy-radau``: scipy's Radau IIA of order 5, finite-difference Jacobian on the sparsity pattern."""
+
+    name = "scipy-radau"
+    description = "scipy solve_ivp Radau IIA with the Jacobian sparsity pattern (finite differences)"
+    solver_class = "Radau"
+
+
+class ScipyLSODA(ScipyIntegrator):
+    """``scipy-lsoda``: scipy's LSODA (Adams or BDF, switched by stiffness), banded Jacobian."""
+
+    name = "scipy-lsoda"
+    description = "scipy solve_ivp LSODA with the Jacobian bandwidths"
+    solver_class = "LSODA"
+    banded = True

@@ -30,7 +30,7 @@ from typing import ClassVar
 import numpy as np
 
 from ..model._diagnostics import crossing_time, steady_criterion
-from ._base import Integrator, define
+from ._base import Integrator
 from ._loop import StepFailure
 from ._options import Real, max_steps
 
@@ -53,9 +53,10 @@ class ExplicitTVD(Integrator):
         Fraction of the stable step, in (0, 1]; default 0.4.
     max_steps : int
         Steps allowed over the whole run, taken or predicted from the
-        stable step; default 100 000 (a few minutes of numpy steps).
+        stable step; default 100 000.
     """
 
+    #: Shu-Osher stages ``(a, b, c)`` after the first forward-Euler stage
     stages: ClassVar[tuple]
     options = TVD_OPTIONS
     takes_forcing = True
@@ -137,10 +138,25 @@ class ExplicitTVD(Integrator):
         return (self.prev_phi + theta * (self.phi - self.prev_phi)).reshape(-1)
 
 
-#: name -> (Shu-Osher stages, description)
-SCHEMES = {
-    "tvd": (EULER, "explicit forward Euler on the limited flux (the paper's scheme, eq. 4.1)"),
-    "tvd-ssprk2": (SSPRK2, "explicit SSPRK(2,2), TVD at the same step bound"),
-    "tvd-ssprk3": (SSPRK3, "explicit SSPRK(3,3), TVD at the same step bound"),
-}
-CLASSES = [define(ExplicitTVD, name, description, stages=stages) for name, (stages, description) in SCHEMES.items()]
+class Tvd(ExplicitTVD):
+    """``tvd``: forward Euler on the limited flux, the paper's scheme (eq. 4.1)."""
+
+    name = "tvd"
+    description = "explicit forward Euler on the limited flux (the paper's scheme, eq. 4.1)"
+    stages = EULER
+
+
+class TvdSsprk2(ExplicitTVD):
+    """``tvd-ssprk2``: Shu & Osher's SSPRK(2,2), TVD at forward Euler's step bound."""
+
+    name = "tvd-ssprk2"
+    description = "explicit SSPRK(2,2), TVD at the same step bound"
+    stages = SSPRK2
+
+
+class TvdSsprk3(ExplicitTVD):
+    """``tvd-ssprk3``: Shu & Osher's SSPRK(3,3), TVD at forward Euler's step bound."""
+
+    name = "tvd-ssprk3"
+    description = "explicit SSPRK(3,3), TVD at the same step bound"
+    stages = SSPRK3

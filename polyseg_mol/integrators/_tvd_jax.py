@@ -26,9 +26,8 @@ import numpy as np
 
 from ..model._diagnostics import steady_criterion
 from ..model._jax import device_parameters, jax_modules, parameter_shapes
-from ._base import define
 from ._options import max_steps
-from ._tvd import CFL, SCHEMES, ExplicitTVD
+from ._tvd import CFL, ExplicitTVD, Tvd, TvdSsprk2, TvdSsprk3
 
 PROGRESS_EVERY = 200  # steps between progress reports
 CHECK_EVERY = 20_000  # steps between checks of the predicted cost
@@ -86,12 +85,13 @@ class CompiledTVD(ExplicitTVD):
     """The TVD schemes with the steps between outputs compiled by JAX.
 
     Options as for the numpy schemes, with ``max_steps`` 1 000 000 by default
-    (compiled steps are some twenty times cheaper).
+    (a compiled step costs no Python, so a run can afford more of them).
     """
 
     options = (CFL, max_steps(1_000_000))
     backend = "jax"
     takes_forcing = False
+    compiled = True
 
     def start(self, y0, t_eval, t_end, steady_tol, run):
         jax, jnp = run.jax()
@@ -131,5 +131,25 @@ class CompiledTVD(ExplicitTVD):
         return steps
 
 
-CLASSES = [define(CompiledTVD, f"{name}-jax", f"{description}; time loop compiled by JAX", stages=stages)
-           for name, (stages, description) in SCHEMES.items()]
+class TvdJax(CompiledTVD):
+    """``tvd-jax``: :class:`~._tvd.Tvd` with its time loop compiled."""
+
+    name = "tvd-jax"
+    description = f"{Tvd.description}; time loop compiled by JAX"
+    stages = Tvd.stages
+
+
+class TvdSsprk2Jax(CompiledTVD):
+    """``tvd-ssprk2-jax``: :class:`~._tvd.TvdSsprk2` with its time loop compiled."""
+
+    name = "tvd-ssprk2-jax"
+    description = f"{TvdSsprk2.description}; time loop compiled by JAX"
+    stages = TvdSsprk2.stages
+
+
+class TvdSsprk3Jax(CompiledTVD):
+    """``tvd-ssprk3-jax``: :class:`~._tvd.TvdSsprk3` with its time loop compiled."""
+
+    name = "tvd-ssprk3-jax"
+    description = f"{TvdSsprk3.description}; time loop compiled by JAX"
+    stages = TvdSsprk3.stages

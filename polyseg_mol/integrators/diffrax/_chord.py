@@ -3,9 +3,8 @@
 diffrax's ``VeryChord`` accepts only after two iterations whose
 contraction rate is below 1; when the predictor is already accurate both
 corrections are round-off, the rate is noise around 1 and the stage is
-declared divergent -- the step is rejected, and at rtol 1e-8 about half
-of all Kvaerno5 steps were (KenCarp4 stalled outright at t = 0.11 on
-paper-fig2).  ``RobustChord`` also accepts as soon as a correction is
+declared divergent -- the step is rejected, at tight tolerances often
+enough to stall a run.  ``RobustChord`` also accepts as soon as a correction is
 below ``kappa`` in the tolerance-scaled norm.  ``LinearChord`` stops
 after one iteration: exact when the implicit term is linear and the chord
 matrix is its exact iteration matrix (KenCarp4's diffusion, whose

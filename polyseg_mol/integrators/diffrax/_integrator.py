@@ -2,7 +2,7 @@
 
 - ``diffrax-kvaerno5``: Kvaerno's 5(4) ESDIRK, fully implicit; each stage's
   chord iteration solves ``(I - gamma h J) x = b`` with the full Jacobian by
-  the block-tridiagonal solver of :mod:`._diffrax_linear`.
+  the block-tridiagonal solver of :mod:`._linear`.
 - ``diffrax-kencarp4``: Kennedy & Carpenter's 4(3) IMEX ARK: the model's
   non-linear terms (segregation) explicit, its linear terms (diffusion)
   implicit, per-size tridiagonal.  The step is bounded by the explicit
@@ -10,11 +10,10 @@
 - ``diffrax-tsit5``: Tsitouras' 5(4) explicit Runge--Kutta.
 
 All run in float64 with a ``PIDController(rtol, atol)``; the whole solve is
-one compiled program (:mod:`._diffrax_program`), called once by the
+one compiled program (:mod:`._program`), called once by the
 integration loop, so outputs and the steady-state event are computed inside
 it.  Progress and, with ``count_evals``, exact evaluation counts reach the
-run through host callbacks (:mod:`polyseg_mol.integrators.diffrax._host`).  Timings are in
-``comparisons/bench_results.md``.
+run through host callbacks (:mod:`._host`).
 """
 
 from __future__ import annotations
@@ -26,7 +25,7 @@ from typing import ClassVar
 import numpy as np
 
 from ...model._jax import device_parameters, jax_modules
-from .._base import Integrator, define
+from .._base import Integrator
 from .._loop import StepFailure
 from .._options import Choice, Flag, max_steps, tolerances
 from . import _host
@@ -67,12 +66,15 @@ class DiffraxIntegrator(Integrator):
         cross-check, refused above ``DENSE_MAX`` unknowns).
     count_evals : bool
         Count RHS evaluations and linear solves exactly with host callbacks
-        (default False: each callback costs ~0.1 ms, 10x the run time of
-        paper-fig2); without it the implicit methods report them as None.
+        (default False: a callback per evaluation leaves the compiled program
+        for Python, which costs more than the evaluation itself on small
+        grids); without it the implicit methods report them as None.
     """
 
+    #: ``"implicit"``, ``"imex"`` or ``"explicit"``: how the compiled program splits the terms
     scheme: ClassVar[str]
     adaptive = True
+    compiled = True
     backend = "jax"
     options = (*tolerances(), max_steps(1_000_000),
                Choice("linear_solver", "auto", "Newton linear solver", choices=("auto", "dense")),
@@ -132,7 +134,7 @@ class DiffraxIntegrator(Integrator):
 
     def _count(self, attempted):
         stats = self.run.stats
-        implicit = self.scheme != "explicit"
+        implicit = self.newton
         stats["jac_evals"] = attempted if implicit else 0
         if self.settings["count_evals"]:
             jac_cost = 0
@@ -155,9 +157,30 @@ class DiffraxIntegrator(Integrator):
         return self.y if t == self.t else self._saved[t]
 
 
-DiffraxKvaerno5 = define(DiffraxIntegrator, "diffrax-kvaerno5", "diffrax Kvaerno5 ESDIRK (JAX), "
-                         "block-tridiagonal Newton solve from coloured JVPs", scheme="implicit")
-DiffraxKenCarp4 = define(DiffraxIntegrator, "diffrax-kencarp4", "diffrax KenCarp4 IMEX (JAX): advection "
-                         "explicit, diffusion implicit (per-size tridiagonal)", scheme="imex")
-DiffraxTsit5 = define(DiffraxIntegrator, "diffrax-tsit5", "diffrax Tsit5 explicit Runge-Kutta (JAX), adaptive",
-                      scheme="explicit")
+class DiffraxKvaerno5(DiffraxIntegrator):
+    """``diffrax-kvaerno5``: Kvaerno's 5(4) ESDIRK, every term implicit, block-tridiagonal chord solves."""
+
+    name = "diffrax-kvaerno5"
+    description = "diffrax Kvaerno5 ESDIRK (JAX), block-tridiagonal Newton solve from coloured JVPs"
+    scheme = "implicit"
+    newton = True
+    exact_jacobian = True
+
+
+class DiffraxKenCarp4(DiffraxIntegrator):
+    """``diffrax-kencarp4``: Kennedy & Carpenter's 4(3) IMEX ARK, diffusion implicit (per-size tridiagonal)."""
+
+    name = "diffrax-kencarp4"
+    description = ("diffrax KenCarp4 IMEX (JAX): advection explicit, diffusion implicit "
+                   "(per-size tridiagonal)")
+    scheme = "imex"
+    newton = True
+    exact_jacobian = True
+
+
+class DiffraxTsit5(DiffraxIntegrator):
+    """``diffrax-tsit5``: Tsitouras' 5(4) explicit Runge-Kutta with error control."""
+
+    name = "diffrax-tsit5"
+    description = "diffrax Tsit5 explicit Runge-Kutta (JAX), adaptive"
+    scheme = "explicit"

@@ -6,7 +6,7 @@ all of them for the fully implicit and the explicit methods; for the IMEX
 method the non-linear terms explicit and the linear ones implicit
 (``MultiTerm(ODETerm(explicit), ODETerm(implicit))``, as KenCarp4 expects).
 The Newton systems of the implicit methods are solved by the structured
-solvers of :mod:`._diffrax_linear`.  This module imports diffrax; it is
+solvers of :mod:`._linear`.  This module imports diffrax; it is
 imported only when a diffrax method runs.
 """
 
@@ -158,9 +158,8 @@ def _checks_without_callbacks():
     diffrax checks its inputs at run time (output times increasing and inside
     ``[t0, t1]``, ...); equinox's default raises from a Python callback, and
     JAX does not write a program with host callbacks to the persistent
-    cache, so every process would compile the solve again (on
-    ``paper-fig2``, building ``diffrax-tsit5`` takes 3.9 s in a first process
-    and 1.2 s in the next; ``comparisons/bench_startup.py --diffrax``).
+    cache, so every process would compile the solve again
+    (``comparisons/bench_startup.py --diffrax`` measures the difference).
     With ``nan`` a failed check fills the outputs with NaN, which the
     integration loop reports as a :class:`~polyseg_mol.SolverError`.  The
     switch is equinox's own setting (``EQX_ON_ERROR``), changed only while

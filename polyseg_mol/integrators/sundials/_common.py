@@ -55,8 +55,8 @@ class SundialsIntegrator(Integrator):
     """
 
     adaptive = True
+    newton = True
     count_solver_jacobians = False  # take jac_evals from the solver (its own DQ Jacobians)
-    exact_jacobian = False  # True where the Newton matrix is exact (its hint then suggests cvode-gmres)
 
     def begin(self, solver, *initial):
         self.solver = solver

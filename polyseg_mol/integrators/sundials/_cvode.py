@@ -7,7 +7,6 @@ from typing import ClassVar
 import numpy as np
 
 from .._backend import backend_option, resolve, rhs_function
-from .._base import define
 from .._options import Choice, Integer, max_steps, nonnegative, tolerances
 from ._common import SundialsIntegrator, build_quietly, constraints
 from ._cvode_linear import BandDQ, LinearSolver, PreconditionedGMRES, SparseExact
@@ -31,17 +30,16 @@ class CVODE(SundialsIntegrator):
     nonnegative : bool
         Constrain ``phi >= 0`` with SUNDIALS' inequality constraints (default
         False).  Where a step would make a volume fraction negative, CVODE
-        shortens it or projects a small violation back onto ``phi >= 0``;
-        measured on the uniform-shear bimixture without diffusion, the most
-        negative ``phi`` goes from -8.6e-12 to -3.1e-13, but the volume of
-        each size is then kept only to 1.9e-12 instead of 2.8e-15 (1.8e-6 on
-        sizes 0.01 and 1, docs/integrators.md).
+        shortens it or projects a small violation back onto ``phi >= 0``.
+        Negative excursions shrink, but the projection is not conservative:
+        the volume of each size is then no longer kept to round-off, which
+        is why the option is off by default (docs/integrators.md).
     """
 
+    #: how the Newton systems are solved
     linear_solver: ClassVar[LinearSolver]
     options = (*tolerances(), Choice("lmm", "BDF", "linear multistep family", choices=("BDF", "Adams")),
                max_steps(1_000_000), backend_option(), nonnegative())
-
     takes_forcing = True
 
     def rhs(self, y, t=None):
@@ -67,11 +65,35 @@ class CVODE(SundialsIntegrator):
             stats["linear_solves"] = None  # not exposed for direct solvers
 
 
-CVODEBand = define(CVODE, "cvode", "SUNDIALS CVODE BDF, banded difference-quotient Jacobian",
-                   linear_solver=BandDQ())
-CVODESparse = define(CVODE, "cvode-sparse", "SUNDIALS CVODE BDF, exact coloured-AD Jacobian, sparse LU "
-                     "(SuperLU_MT)", linear_solver=SparseExact(), takes_forcing=False, exact_jacobian=True,
-                     options=tuple(o for o in CVODE.options if o.name != "backend"))
-CVODEGMRES = define(CVODE, "cvode-gmres", "SUNDIALS CVODE BDF, GMRES with Jacobian-vector products and "
-                    "a per-size banded preconditioner", linear_solver=PreconditionedGMRES(),
-                    options=(*CVODE.options, Integer("krylov_dim", 10, "GMRES basis size", minimum=1)))
+class CVODEBand(CVODE):
+    """``cvode``: CVODE with SUNDIALS' banded difference-quotient Jacobian."""
+
+    name = "cvode"
+    description = "SUNDIALS CVODE BDF, banded difference-quotient Jacobian"
+    linear_solver = BandDQ()
+
+
+class CVODESparse(CVODE):
+    """``cvode-sparse``: CVODE with the exact Jacobian from coloured JAX forward mode, factorised by
+    SuperLU_MT; always on JAX, so it has no ``backend`` option and refuses a time-dependent forcing."""
+
+    name = "cvode-sparse"
+    description = "SUNDIALS CVODE BDF, exact coloured-AD Jacobian, sparse LU (SuperLU_MT)"
+    linear_solver = SparseExact()
+    options = tuple(o for o in CVODE.options if o.name != "backend")
+    takes_forcing = False
+    exact_jacobian = True
+
+
+class CVODEGMRES(CVODE):
+    """``cvode-gmres``: CVODE with matrix-free GMRES and the per-size banded preconditioner.
+
+    Takes the options of :class:`CVODE` and ``krylov_dim``, the GMRES basis
+    size (default 10).
+    """
+
+    name = "cvode-gmres"
+    description = ("SUNDIALS CVODE BDF, GMRES with Jacobian-vector products and a per-size banded "
+                   "preconditioner")
+    linear_solver = PreconditionedGMRES()
+    options = (*CVODE.options, Integer("krylov_dim", 10, "GMRES basis size", minimum=1))

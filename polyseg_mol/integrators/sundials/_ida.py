@@ -15,10 +15,10 @@ from .._options import max_steps, tolerances
 from ._common import SundialsIntegrator, build_quietly
 
 #: SuperLU_MT (in scikit-sundae's SUNDIALS) allocates its factors once, for ``nnz(L + U)`` up to about
-#: this multiple of ``nnz(A)``, and exits the process when they need more.  Measured with the COLAMD
-#: fill of :meth:`~polyseg_mol.linalg._dae.DAEForm.lu_fill` on the paper scene: fills 17.7 (nz = 20,
-#: ns = 90) and 18.5 (200 x 80) run; 20.4 (100 x 90), 20.8 (400 x 90), 22.7 (100 x 100) and more exit.
+#: this multiple of ``nnz(A)``, and exits the process when they need more (the COLAMD fills of
+#: :meth:`~polyseg_mol.linalg._dae.DAEForm.lu_fill` that ran and that exited are in docs/integrators.md)
 SUPERLU_MT_FILL = 20
+#: the fill above which ``ida`` refuses a run, a margin below :data:`SUPERLU_MT_FILL`
 SAFE_LU_FILL = 19.0
 
 
