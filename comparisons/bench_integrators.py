@@ -135,7 +135,7 @@ def study_main(args):
     if not args.quick:
         FIGURES.mkdir(exist_ok=True)
         wp.table.to_csv(FIGURES / "bench_main.csv", index=False)
-        wp.plot(FIGURES / "bench_main.png")
+        wp.plot().savefig(FIGURES / "bench_main.png")
         print(f"wrote {FIGURES / 'bench_main.csv'} and .png")
 
 

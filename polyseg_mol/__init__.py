@@ -2,7 +2,7 @@
 solved by the method of lines."""
 
 from . import cache, exact, reductions
-from ._result import Result
+from ._result import Result, load
 from ._solve import SteadyStateNotReached, segregation_time, solve
 from .errors import SceneError, SolverError
 from .integrators import METHODS
@@ -13,6 +13,6 @@ from .studies import convergence, stability, sweep, work_precision
 __version__ = "0.1.0"
 
 __all__ = ["LIMITERS", "METHODS", "Grid", "Layer", "Model", "Result", "Scene", "SceneError", "SizeClasses",
-           "SolverError", "SteadyStateNotReached", "builtin_scenes", "cache", "exact", "reductions",
+           "SolverError", "SteadyStateNotReached", "builtin_scenes", "cache", "exact", "load", "reductions",
            "segregation_time", "solve", "studies", "sweep", "convergence",
            "work_precision", "stability"]

@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import json
+import math
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from .io._datasets import DatasetParts
 from .model._diagnostics import steady_criterion
+from .model._model import Model
+from .problem._scene import Scene
 
 
 @dataclass(frozen=True, eq=False)
@@ -37,6 +42,20 @@ class Result:
     closest_steady : tuple of float or None
         ``(criterion, t)``: the smallest steady criterion seen at a step's end
         and when, for a run asked to stop at a steady state that never met it.
+    options : dict
+        The keywords of :func:`~polyseg_mol.solve` that made the run beyond the
+        scene, method and output times (``rtol``, ``atol``, ``steady_tol`` and
+        method options such as ``cfl``): ``solve(r.scene, r.method, t_eval,
+        **r.options)`` with the run's ``t_eval`` runs it again.
+
+    Notes
+    -----
+    Two results are equal (``==``) when their scenes, methods, backends,
+    options, output times, ``phi`` (exactly), statistics, compile times and
+    steady times are; the model is not compared, since the scene defines it.
+    :meth:`save` writes a result to a file that :func:`load` reads back equal,
+    and a result pickles as what defines it, its model rebuilt from the scene
+    on unpickling (a model holds compiled programs, which do not pickle).
     """
 
     scene: object
@@ -49,6 +68,24 @@ class Result:
     backend: str = "numpy"
     compile_times: dict | None = None
     closest_steady: tuple[float, float] | None = None
+    options: dict = field(default_factory=dict)
+
+    def __eq__(self, other):
+        if not isinstance(other, Result):
+            return NotImplemented
+        if self is other:
+            return True
+        return (self.scene == other.scene and self.method == other.method and self.backend == other.backend
+                and _same(self.options, other.options) and _same(self.stats, other.stats)
+                and _same(self.compile_times or {}, other.compile_times or {})
+                and _same(self.t_steady, other.t_steady) and _same(self.closest_steady, other.closest_steady)
+                and np.array_equal(self.t, other.t) and np.array_equal(self.phi, other.phi, equal_nan=True))
+
+    __hash__ = None  # equal results hold equal arrays, which have no hash
+
+    def __reduce__(self):
+        state = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "model"}
+        return _restore, (state,)
 
     @property
     def z(self) -> np.ndarray:
@@ -126,15 +163,25 @@ class Result:
         rates = np.stack([self.model.tendency(p, np, t=t) for p, t in zip(self.phi, self.t, strict=True)])
         return steady_criterion(self.model, rates)
 
-    def to_xarray(self):
-        """The result as an ``xarray.Dataset`` with coordinates t, z, s."""
-        import xarray as xr
+    def to_dataset(self):
+        """The result as an ``xarray.Dataset`` with coordinates t, z, s (what :meth:`save` writes).
 
-        data, coords, attrs = self._dataset_parts()
-        return xr.Dataset(data, coords=coords, attrs=attrs)
+        Variables ``phi``, ``sbar``, ``shear_rate``, ``velocity``, ``mass``,
+        ``partition_error``, ``mass_error``; coordinate ``weight`` on ``s``;
+        attributes ``method``, ``backend``, the scene as TOML
+        (``scene_toml``), ``options`` and ``compile_times`` as JSON, the
+        statistics as ``stats_*`` (``"n/a"`` where a method has none),
+        ``t_steady`` and ``closest_steady`` where the run has them.
+        :meth:`from_dataset` reads it back.
+        """
+        return self._dataset_parts().to_xarray()
+
+    def to_xarray(self):
+        """The same as :meth:`to_dataset`."""
+        return self.to_dataset()
 
     def _dataset_parts(self):
-        """``(data, coords, attrs)`` of :meth:`to_xarray`, variables as ``(dims, values, attrs)``."""
+        """:meth:`to_dataset` as :class:`~polyseg_mol.io.DatasetParts`, built without xarray."""
         dims = {"phi": ("t", "z", "s"), "sbar": ("t", "z"), "shear_rate": ("t", "z"),
                 "velocity": ("t", "z"), "mass": ("t", "s"), "partition_error": ("t",),
                 "mass_error": ("t",)}
@@ -159,28 +206,149 @@ class Result:
         }
         attrs = {"method": self.method, "backend": self.backend, "shear": self.model.shear,
                  "scene_name": self.scene.name, "scene_toml": self.scene.to_toml(), "source": "polyseg_mol"}
+        attrs["options"] = json.dumps(self.options, default=_plain)
+        attrs["compile_times"] = json.dumps(self.compile_times or {}, default=_plain)
         if self.t_steady is not None:
             attrs["t_steady"] = self.t_steady
+        if self.closest_steady is not None:
+            attrs["closest_steady"] = [float(v) for v in self.closest_steady]
         attrs.update({f"stats_{k}": ("n/a" if v is None else v) for k, v in self.stats.items()})
-        return data, coords, attrs
+        return DatasetParts(data, coords, attrs)
+
+    def save(self, path):
+        """Write the result to ``path`` in the format its suffix names, atomically.
+
+        ``.nc``: netCDF-4, the file ``to_dataset().to_netcdf(path)`` writes,
+        written without importing xarray (:mod:`polyseg_mol.io`).  The file
+        appears only once it is complete; a failure leaves nothing behind.
+        :func:`~polyseg_mol.load` reads it back into an equal result.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+
+        Returns
+        -------
+        pathlib.Path
+
+        Raises
+        ------
+        ValueError
+            If the suffix names no format that holds a dataset (the message
+            lists those that do).
+        FileNotFoundError
+            If the directory does not exist.
+        """
+        from .io._formats import save
+
+        return save(path, self._dataset_parts())
 
     def to_netcdf(self, path):
-        """Write :meth:`to_xarray` to a netCDF-4 file, atomically.
+        """The same as :meth:`save`, for a ``.nc`` path."""
+        return self.save(path)
 
-        The file is the one ``to_xarray().to_netcdf(path)`` writes, without
-        importing xarray (see :mod:`polyseg_mol.io._netcdf`).  It appears only
-        once it is complete; a failure leaves nothing behind.  Returns the
-        path as a :class:`pathlib.Path`.
+    @classmethod
+    def open(cls, path) -> Result:
+        """The result saved in ``path`` by :meth:`save` (the same as :func:`~polyseg_mol.load`)."""
+        from .io._formats import read
+
+        data = read(path)
+        try:
+            return cls.from_dataset(data)
+        except ValueError as exc:
+            raise ValueError(f"{str(path)!r}: {exc}") from None
+
+    @classmethod
+    def from_dataset(cls, ds) -> Result:
+        """The result that :meth:`to_dataset` gave ``ds``; its model is rebuilt from the scene.
+
+        Parameters
+        ----------
+        ds : xarray.Dataset or polyseg_mol.io.DatasetParts
+
+        Raises
+        ------
+        ValueError
+            If ``ds`` is not a run's dataset, or its arrays do not fit its scene.
         """
-        from pathlib import Path
+        import tomllib
 
-        from .io import _netcdf
-        from .io._files import written
+        parts = ds if isinstance(ds, DatasetParts) else DatasetParts.from_xarray(ds)
+        attrs = parts.attrs
+        missing = [k for k in ("scene_toml", "method") if k not in attrs] + [v for v in ("phi", "t") if v not in parts]
+        if missing:
+            raise ValueError(f"not a run saved by Result.save: it has no {missing[0]!r}")
+        scene = Scene.from_dict(tomllib.loads(str(attrs["scene_toml"])))
+        model = Model.from_scene(scene)
+        t = np.asarray(parts["t"], dtype=float)
+        phi = np.asarray(parts["phi"], dtype=float)
+        if parts.dims("phi") != ("t", "z", "s") or phi.shape != (t.size, model.nz, model.ns):
+            raise ValueError(f"phi: expected dimensions (t, z, s) of shape ({t.size}, {model.nz}, {model.ns}) "
+                             f"for its scene, got {parts.dims('phi')} of shape {phi.shape}")
+        stats = {k[len("stats_"):]: _attr(v) for k, v in attrs.items() if k.startswith("stats_")}
+        closest = attrs.get("closest_steady")
+        return cls(scene=scene, model=model, method=str(attrs["method"]), t=t, phi=phi, stats=stats,
+                   t_steady=None if "t_steady" not in attrs else float(attrs["t_steady"]),
+                   backend=str(attrs.get("backend", "numpy")),
+                   compile_times=json.loads(str(attrs.get("compile_times", "{}"))),
+                   closest_steady=None if closest is None else tuple(float(v) for v in np.ravel(closest)),
+                   options=json.loads(str(attrs.get("options", "{}"))))
 
-        path = Path(path)
-        if not path.parent.is_dir():
-            raise FileNotFoundError(f"{str(path)!r}: its directory {str(path.parent)!r} does not exist")
-        parts = self._dataset_parts()
-        with written(path) as tmp:
-            _netcdf.write(tmp, *parts)
-        return path
+
+def load(path) -> Result:
+    """Read a run saved by :meth:`Result.save` back into a :class:`Result` equal to the saved one.
+
+    The format is the one the suffix names (:data:`polyseg_mol.io.FORMATS`).
+    The scene comes from the TOML stored in the file and the model is
+    rebuilt from it; ``phi``, the output times, statistics, options, steady
+    times and compile times are the stored ones, exactly.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    Result
+
+    Raises
+    ------
+    ValueError
+        For an unknown suffix, a file that cannot be read, or one that holds
+        no run.
+    """
+    return Result.open(path)
+
+
+def _restore(state: dict) -> Result:
+    """Unpickle a :class:`Result`: its model rebuilt from its scene."""
+    return Result(model=Model.from_scene(state["scene"]), **state)
+
+
+def _plain(value):
+    """A numpy scalar as the Python number JSON can write."""
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"options: {value!r} ({type(value).__name__}) cannot be saved")
+
+
+def _attr(value):
+    """A stored statistic as ``solve`` gives it: ``"n/a"`` as None, numpy numbers as int or float."""
+    if isinstance(value, str):
+        return None if value == "n/a" else value
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.floating):
+        return float(value)
+    return value
+
+
+def _same(a, b) -> bool:
+    """Equal, with NaN equal to NaN, through dicts, tuples and lists."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, (tuple, list)) and isinstance(b, (tuple, list)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    return bool(a == b)

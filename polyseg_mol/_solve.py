@@ -107,6 +107,7 @@ def solve(scene, method: str = "tvd", t_eval=None, rtol=None, atol=None, *,
             raise ValueError("steady_tol: a manufactured scene is driven by its source and has no steady state")
     if progress is not None:
         progress = _two_argument(progress)
+    given = {**options, **({} if steady_tol is None else {"steady_tol": steady_tol})}  # Result.options
     model, phi0 = model_and_initial_state(scene)
     integrator = cls(model, **options)
     t_end = scene.t_end if steady_tol is not None else float(t_eval[-1])
@@ -116,7 +117,7 @@ def solve(scene, method: str = "tvd", t_eval=None, rtol=None, atol=None, *,
              for k, v in raw.stats.items()}
     return Result(scene=scene, model=model, method=method, t=raw.t, phi=phi,
                   stats=stats, t_steady=raw.t_steady, backend=raw.backend,
-                  compile_times=dict(raw.compile_times), closest_steady=raw.closest_steady)
+                  compile_times=dict(raw.compile_times), closest_steady=raw.closest_steady, options=given)
 
 
 def segregation_time(scene_or_result, tol: float = 0.01, *, method: str = "tvd", **options) -> float:

@@ -256,8 +256,21 @@ def test_run_unwritable_directory_even_for_root(capsys):
 
 
 def test_run_same_out_and_plot(capsys, tmp_path):
-    fig = tmp_path / "same.png"
-    _assert_usage_error(capsys, ["run", "paper-fig2", "--out", str(fig), "--plot", str(fig)], "--plot", fig)
+    out, fig = tmp_path / "same.nc", tmp_path / "same.png"
+    fig.symlink_to(out)  # two names, one file
+    _assert_usage_error(capsys, ["run", "paper-fig2", "--out", str(out), "--plot", str(fig)], "--plot: must differ",
+                        out)
+
+
+@pytest.mark.parametrize("name, message", [
+    ("r.txt", "--out: '{path}': the suffix '.txt' names no known format; a dataset is written as one of .nc"),
+    ("r.csv", "--out: '{path}': '.csv' is CSV, which holds a table, not a dataset; a dataset is written as one of .nc"),
+    ("r", "--out: '{path}': no suffix to name its format; a dataset is written as one of .nc"),
+])
+def test_run_out_suffix_names_the_format(capsys, tmp_path, name, message):
+    out = tmp_path / name
+    _assert_usage_error(capsys, ["run", "paper-fig2", "--out", str(out)], message.format(path=out), out)
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_plot_bad_input(capsys, tmp_path, fig2_nc):

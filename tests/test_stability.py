@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import polyseg_mol as pm
+from polyseg_mol.io.plotting import save_figure
 from polyseg_mol.studies import _stability, cfl_limits, extreme_scenes
 
 
@@ -47,7 +48,9 @@ def test_every_cell_is_classified_without_a_hang(tmp_path):
     assert grid.loc["long", "tvd"] == "solver_error"
     assert "steps to reach t_end = 1000" in smap.table.set_index(["scene", "method"]).loc[("long", "tvd"), "message"]
     assert grid.loc["never steady (paper flux)", "ida"] in ("solver_error", "timeout")  # IDA fails or grinds
-    assert smap.plot(tmp_path / "map.png").stat().st_size > 0
+    fig = smap.plot()
+    assert len(fig.axes) == 1 and len(fig.axes[0].get_yticklabels()) == 3
+    assert save_figure(fig, tmp_path / "map.png").stat().st_size > 0
 
 
 def test_cfl_limits_against_the_tvd_bound():

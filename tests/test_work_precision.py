@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import polyseg_mol as pm
+from polyseg_mol.io.plotting import save_figure
 from polyseg_mol.studies._worker import peak_rss_mb
 
 SCENE = pm.Scene.builtin("paper-fig2").replace(nz=10, ns=4, t_end=1.0, outputs=[0.0, 1.0], limiter="vanalbada")
@@ -51,7 +52,9 @@ def test_exact_reference_and_fresh_worker_memory(tmp_path):
     assert row["status"] == "ok" and 1e-4 < row["error"] < 1e-1  # nz = 10 discretisation error
     # the worker's own memory: numpy and the package imported, none of the parent's 600 MB
     assert 20 < row["peak_rss_mb"] < 300 < peak_rss_mb() and ballast.sum() > 0
-    assert wp.plot(tmp_path / "wp.png").stat().st_size > 0
+    fig = wp.plot()
+    assert len(fig.axes) == 1 and len(fig.axes[0].get_lines()) == 1  # one line per method
+    assert save_figure(fig, tmp_path / "wp.png").stat().st_size > 0
 
 
 def test_bad_input():

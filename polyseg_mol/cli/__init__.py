@@ -1,5 +1,12 @@
-"""The ``polyseg`` command: run, plot and study scenes from the shell (``docs/cli.md``)."""
+"""The ``polyseg`` command: run, plot and study scenes from the shell (``docs/cli.md``).
 
-from ._main import load_scene, main, parse_overrides, parse_value
+``_main`` holds the parser and the run, plot, scenes, methods and cache
+commands, ``_studies`` the study commands, ``_common`` what they share
+(scene options and loading, ``--set`` overrides, output checks) and
+``_signals`` the Ctrl-C / SIGTERM handling.
+"""
+
+from ._common import load_scene, parse_overrides, parse_value
+from ._main import main
 
 __all__ = ["load_scene", "main", "parse_overrides", "parse_value"]

@@ -1,26 +1,24 @@
 """The ``polyseg`` command line (also ``python -m polyseg_mol``).
 
-Subcommands: ``run``, ``scenes``, ``methods``, ``plot`` and ``cache``; see
-``docs/cli.md``.  Exit codes: 0 success, 1 the solver failed, 2 bad input
-(one line ``polyseg: error: ...`` on stderr, nothing written), 130
-interrupted.
+Subcommands: ``run``, ``scenes``, ``methods``, ``plot`` and ``cache`` here,
+the studies in :mod:`._studies`; see ``docs/cli.md``.  Exit codes: 0
+success, 1 the solver failed, 2 bad input (one line ``polyseg: error: ...``
+on stderr, nothing written), 130 interrupted.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-import tomllib
 from pathlib import Path
 
 from .. import integrators as _integrators
 from .._solve import solve
 from ..errors import SceneError, SolverError
-from ..io._files import check_writable
 from ..io._progress import ProgressBar
 from ..problem._scene import Scene, builtin_scenes
-from . import _studies as _cli_studies
+from . import _studies
+from ._common import add_scene_arguments, figure_file, output_file, scene_from
 from ._signals import Terminated, interruptible, on_sigterm, terminate
 
 PROG = "polyseg"
@@ -59,13 +57,13 @@ def _build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="solve a scene and print a summary",
                          description="Solve a scene and print a summary of the result.")
-    _scene_arguments(run)
+    add_scene_arguments(run)
     run.add_argument("--out", metavar="FILE.nc", help="write the result to this netCDF file")
     run.add_argument("--plot", metavar="FIG.png", help="also draw the Fig. 2 style figure to this file")
     cache = run.add_mutually_exclusive_group()
     cache.add_argument("--cache-dir", metavar="DIR", help="directory of the compiled-program cache")
     cache.add_argument("--no-cache", action="store_true", help="neither read nor write compiled programs")
-    _cli_studies.add_parsers(sub, _scene_arguments)
+    _studies.add_parsers(sub)
 
     sub.add_parser("scenes", help="list the built-in scenes", description="List the built-in scenes.")
     sub.add_parser("methods", help="list the integration methods",
@@ -81,93 +79,6 @@ def _build_parser() -> argparse.ArgumentParser:
                                        "(relocate it with POLYSEG_CACHE_DIR; 'off' turns it off).")
     cache.add_argument("action", choices=("info", "clear"), help="info: where and how big; clear: delete it")
     return parser
-
-
-def _scene_arguments(parser) -> None:
-    """The scene, method, ``--set`` and tolerance options that ``run`` and the study commands share."""
-    parser.add_argument("scene", metavar="SCENE", help="built-in scene name or path to a .toml scene file")
-    parser.add_argument("--method", default="tvd", help="integrator (see 'polyseg methods'); default tvd")
-    parser.add_argument("--set", dest="overrides", metavar="KEY=VALUE", action="append", default=[],
-                        help="override a scene field, value in TOML syntax (repeatable), "
-                             "e.g. physics.C=0.5, sizes.values=[0.4,1.0], numerics.limiter=minmod")
-    parser.add_argument("--rtol", type=float, help="relative tolerance (adaptive methods only)")
-    parser.add_argument("--atol", type=float, help="absolute tolerance (adaptive methods only)")
-    parser.add_argument("--cfl", type=float, help="CFL fraction of the stable step (explicit TVD methods)")
-    parser.add_argument("--backend", choices=_integrators.BACKENDS,
-                        help="array library of the RHS for cvode, cvode-gmres and scipy-*; default auto")
-    parser.add_argument("--quiet", "-q", action="store_true", help="print nothing but errors")
-
-
-# -- input helpers ------------------------------------------------------------
-def parse_value(text: str):
-    """Parse a ``--set`` value as a TOML value, falling back to the bare string.
-
-    Parameters
-    ----------
-    text : str
-        The text after ``=``, e.g. ``"0.5"``, ``"[0.4, 1.0]"``, ``"minmod"``.
-
-    Returns
-    -------
-    object
-        The TOML value (int, float, bool, str, list, table), or ``text`` itself
-        when it is not a single valid TOML value.
-    """
-    try:
-        parsed = tomllib.loads(f"v = {text}")
-    except tomllib.TOMLDecodeError:
-        return text
-    if set(parsed) != {"v"}:  # e.g. a value smuggling in a second key
-        return text
-    return parsed["v"]
-
-
-def parse_overrides(items) -> dict:
-    """Turn ``["key=value", ...]`` into a dict of dotted keys to parsed values.
-
-    Parameters
-    ----------
-    items : iterable of str
-        The ``--set`` arguments.
-
-    Returns
-    -------
-    dict
-
-    Raises
-    ------
-    ValueError
-        If an item has no ``=`` or an empty key.
-    """
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        key = key.strip()
-        if not sep or not key:
-            raise ValueError(f"--set: expected KEY=VALUE (e.g. physics.C=0.5), got {item!r}")
-        out[key] = parse_value(value.strip())
-    return out
-
-
-def load_scene(spec: str) -> Scene:
-    """A built-in scene by name, or a scene read from a TOML file path.
-
-    Parameters
-    ----------
-    spec : str
-        Built-in name (``polyseg scenes``) or path to a ``.toml`` file.  A
-        spec ending in ``.toml`` or holding a path separator is a path; else a
-        built-in name wins over a file of the same name.
-
-    Returns
-    -------
-    Scene
-    """
-    path = Path(spec)
-    looks_like_path = spec.endswith(".toml") or os.sep in spec or bool(os.altsep and os.altsep in spec)
-    if looks_like_path or (spec not in builtin_scenes() and path.is_file()):
-        return Scene.from_toml(path)
-    return Scene.builtin(spec)
 
 
 # -- commands -----------------------------------------------------------------
@@ -226,26 +137,15 @@ def _summary(result) -> str:
 
 
 def _cmd_run(args) -> int:
-    scene = load_scene(args.scene)
-    overrides = parse_overrides(args.overrides)
-    if overrides:
-        scene = scene.override(overrides)
+    scene = scene_from(args)
     _integrators.get_integrator(args.method)
     options = {k: v for k, v in (("cfl", args.cfl), ("backend", args.backend)) if v is not None}
     if args.no_cache or args.cache_dir:
         from .. import cache
 
         cache.configure(None if args.no_cache else args.cache_dir)
-    out = check_writable(args.out, "--out") if args.out else None
-    fig = None
-    if args.plot:
-        from ..io.plotting import figure_format  # imports matplotlib: only when a figure is asked for
-
-        fig = check_writable(args.plot, "--plot")
-        try:
-            figure_format(fig)
-        except ValueError as exc:
-            raise ValueError(f"--plot: {exc}") from None
+    out = output_file(args.out, "--out") if args.out else None
+    fig = figure_file(args.plot, "--plot") if args.plot else None
     if out is not None and fig is not None and out.resolve() == fig.resolve():
         raise ValueError("--plot: must differ from --out")
 
@@ -257,7 +157,7 @@ def _cmd_run(args) -> int:
     written = []
     try:
         if out is not None:
-            written.append(result.to_netcdf(out))
+            written.append(result.save(out))
         if fig is not None:
             from ..io.plotting import plot_fig2
 
@@ -277,14 +177,10 @@ def _cmd_plot(args) -> int:
     src = Path(args.file)
     if not src.is_file():
         raise ValueError(f"FILE.nc: {str(src)!r} does not exist or is not a file")
-    dest = check_writable(args.out if args.out else src.with_suffix(".png"), "--out")
-    from ..io.plotting import figure_format, plot_fig2
-
-    try:
-        figure_format(dest)
-    except ValueError as exc:
-        raise ValueError(f"--out: {exc}") from None
+    dest = figure_file(args.out if args.out else src.with_suffix(".png"), "--out")
     import xarray as xr
+
+    from ..io.plotting import plot_fig2
 
     try:
         with xr.open_dataset(src) as ds:
@@ -308,7 +204,7 @@ def _cmd_cache(args) -> int:
 
 
 _COMMANDS = {"run": _cmd_run, "scenes": _cmd_scenes, "methods": _cmd_methods, "plot": _cmd_plot,
-             "cache": _cmd_cache, **_cli_studies.commands(load_scene, parse_overrides, check_writable)}
+             "cache": _cmd_cache, **_studies.COMMANDS}
 
 
 def _one_line(exc) -> str:

@@ -1,25 +1,28 @@
 """The study commands of ``polyseg``: ``sweep``, ``converge``, ``compare`` (work-precision), ``stability``.
 
-They share ``run``'s scene and ``--set`` handling; the table goes to stdout
-(and to ``--out``'s netCDF file with a CSV of the same stem beside it),
-progress to stderr.  Bad input is one line and exit code 2, before anything
-is written.
+They share ``run``'s scene and ``--set`` handling (:mod:`._common`); the
+table goes to stdout (and to ``--out``'s netCDF file with a CSV of the same
+stem beside it, both through :func:`polyseg_mol.io.save_together`), progress
+to stderr.  Every study result follows the
+:class:`~polyseg_mol.studies.Study` protocol, so one function writes them
+all.  Bad input is one line and exit code 2, before anything is written.
 """
 
 from __future__ import annotations
 
 import json
-from pathlib import Path
+
+from ._common import add_scene_arguments, figure_file, output_file, scene_from
 
 REFERENCES = ("none", "steady", "riemann", "manufactured")
 
 
-def add_parsers(sub, common) -> None:
-    """Register the study commands on the subparsers ``sub``; ``common(parser)`` adds scene options."""
+def add_parsers(sub) -> None:
+    """Register the study commands on the subparsers ``sub``."""
     sweep = sub.add_parser("sweep", help="run a scene over swept fields and settings",
                            description="Run a scene over the product (or --zip) of swept values; one point per "
                                        "combination, each point's status, statistics and quantities in one table.")
-    common(sweep)
+    add_scene_arguments(sweep)
     sweep.add_argument("--vary", metavar="NAME=[V1,V2,...]", action="append", default=[],
                        help="a scene key or solve setting and its values as a JSON list (repeatable)")
     sweep.add_argument("--zip", action="store_true", help="pair the lists instead of taking their product")
@@ -34,7 +37,7 @@ def add_parsers(sub, common) -> None:
     converge = sub.add_parser("converge", help="observed orders under refinement",
                               description="Errors and observed orders of a quantity as nz, ns, cfl or rtol "
                                           "is refined.")
-    common(converge)
+    add_scene_arguments(converge)
     converge.add_argument("--refine", metavar="NAME=V1,V2,...", required=True,
                           help="nz, ns, cfl or rtol and its levels, coarse to fine")
     converge.add_argument("--quantity", default="phi", choices=("phi", "sbar", "segregation_time"))
@@ -48,7 +51,7 @@ def add_parsers(sub, common) -> None:
     compare = sub.add_parser("compare", help="work-precision of several methods",
                              description="Error against wall time of several methods over their rtol "
                                          "(adaptive) or cfl (explicit) values.")
-    common(compare)
+    add_scene_arguments(compare)
     compare.add_argument("--methods", required=True, help="comma-separated method names")
     compare.add_argument("--rtols", help="comma-separated rtol values of the adaptive methods")
     compare.add_argument("--cfls", help="comma-separated cfl values of the explicit methods")
@@ -103,47 +106,38 @@ def _solve_options(args) -> dict:
     return {k: getattr(args, k) for k in ("rtol", "atol", "cfl", "backend") if getattr(args, k, None) is not None}
 
 
-def _outputs_of(args, check_writable):
+def _outputs_of(args):
+    """``--out`` (a dataset) and the CSV table beside it, checked; ``(None, None)`` without ``--out``."""
     if args.out is None:
         return None, None
-    nc = check_writable(args.out, "--out")
-    csv = check_writable(nc.with_suffix(".csv"), "--out")
-    return nc, csv
+    nc = output_file(args.out, "--out")
+    return nc, output_file(nc.with_suffix(".csv"), "--out", kind="table")
 
 
-def _write(table_ds, frame, nc, csv):
-    """Write ``table_ds`` (netCDF) and ``frame`` (CSV) atomically, both or neither."""
-    from ..io._files import publish, temporary_beside
+def _write(dataset, table, nc, csv):
+    """Write ``dataset`` to ``nc`` and ``table`` to ``csv``, atomically, both or neither."""
+    from ..io import save_together
 
-    written = []
-    try:
-        for path, writer in ((nc, table_ds.to_netcdf), (csv, lambda p: frame.to_csv(p, index=False))):
-            written.append(temporary_beside(path))
-            writer(written[-1])
-        for tmp, path in zip(written, (nc, csv), strict=True):
-            publish(tmp, path)
-    finally:
-        for tmp in written:
-            Path(tmp).unlink(missing_ok=True)
+    save_together([(nc, dataset, "dataset"), (csv, table, "table")])
 
 
 def _save(study, nc, csv, plot) -> int:
-    """Write a study's table (netCDF and CSV) and its figure, where asked."""
+    """Write a study's dataset and table (``--out``) and its figure (``--plot``), where asked."""
     if nc is not None:
-        import xarray as xr
-
-        _write(xr.Dataset.from_dataframe(study.table), study.table, nc, csv)
+        _write(study.to_dataset(), study.table, nc, csv)
     if plot is not None:
-        study.plot(plot)
+        from ..io.plotting import save_figure
+
+        save_figure(study.plot(), plot)
     return 0
 
 
-def cmd_sweep(args, load_scene, parse_overrides, check_writable) -> int:
+def cmd_sweep(args) -> int:
     from ..studies import sweep
 
-    scene = load_scene(args.scene).override(parse_overrides(args.overrides))
+    scene = scene_from(args)
     vary = _parse_vary(args.vary)
-    nc, csv = _outputs_of(args, check_writable)
+    nc, csv = _outputs_of(args)
     store = None if nc is None else nc.with_name(nc.name + ".points")
     if args.resume and store is None:
         raise ValueError("--resume: needs --out (the points are stored beside it)")
@@ -163,10 +157,10 @@ def cmd_sweep(args, load_scene, parse_overrides, check_writable) -> int:
     return 0
 
 
-def cmd_converge(args, load_scene, parse_overrides, check_writable) -> int:
+def cmd_converge(args) -> int:
     from ..studies import convergence
 
-    scene = load_scene(args.scene).override(parse_overrides(args.overrides))
+    scene = scene_from(args)
     name, sep, text = args.refine.partition("=")
     if not sep:
         raise ValueError(f"--refine: expected NAME=V1,V2,..., got {args.refine!r}")
@@ -174,8 +168,8 @@ def cmd_converge(args, load_scene, parse_overrides, check_writable) -> int:
         levels = [int(v) if name.strip() in ("nz", "ns") else float(v) for v in text.split(",")]
     except ValueError:
         raise ValueError(f"--refine: levels must be numbers, got {text!r}") from None
-    nc, csv = _outputs_of(args, check_writable)
-    plot = check_writable(args.plot, "--plot") if args.plot else None
+    nc, csv = _outputs_of(args)
+    plot = figure_file(args.plot, "--plot") if args.plot else None
     reference = _reference(args.reference, scene)
     options = _solve_options(args)
     if args.steady_tol is not None:
@@ -203,19 +197,19 @@ def _reference(name, scene):
             "manufactured": exact.manufactured}[name](scene)
 
 
-def cmd_compare(args, load_scene, parse_overrides, check_writable) -> int:
+def cmd_compare(args) -> int:
     from ..integrators import get_integrator
     from ..studies import work_precision
 
-    scene = load_scene(args.scene).override(parse_overrides(args.overrides))
+    scene = scene_from(args)
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     classes = {m: get_integrator(m) for m in methods}
     rtols = _numbers(args.rtols, "--rtols") if args.rtols else None
     cfls = _numbers(args.cfls, "--cfls") if args.cfls else None
     settings = {m: (rtols if cls.adaptive else cfls) for m, cls in classes.items()
                 if (rtols if cls.adaptive else cfls) is not None}
-    nc, csv = _outputs_of(args, check_writable)
-    plot = check_writable(args.plot, "--plot") if args.plot else None
+    nc, csv = _outputs_of(args)
+    plot = figure_file(args.plot, "--plot") if args.plot else None
     study = work_precision(scene, methods, settings=settings, reference=_reference(args.reference, scene),
                            repeats=args.repeats, norm=args.norm, workers=args.workers, progress=not args.quiet)
     shown = study.table.drop(columns=["message"])
@@ -225,7 +219,7 @@ def cmd_compare(args, load_scene, parse_overrides, check_writable) -> int:
     return _save(study, nc, csv, plot)
 
 
-def cmd_stability(args, load_scene, parse_overrides, check_writable) -> int:
+def cmd_stability(args) -> int:
     from ..integrators import get_integrator
     from ..studies import extreme_scenes, stability
     from ..studies._stability import DEFAULT_METHODS
@@ -242,8 +236,8 @@ def cmd_stability(args, load_scene, parse_overrides, check_writable) -> int:
         if unknown:
             raise ValueError(f"--scenes: unknown scene {unknown[0]!r}; the extreme set is: {'; '.join(scenes)}")
         scenes = {n: scenes[n] for n in names}
-    nc, csv = _outputs_of(args, check_writable)
-    plot = check_writable(args.plot, "--plot") if args.plot else None
+    nc, csv = _outputs_of(args)
+    plot = figure_file(args.plot, "--plot") if args.plot else None
     smap = stability(methods, scenes, timeout=args.timeout, workers=args.workers, scheduler=args.scheduler,
                      progress=not args.quiet)
     if not args.quiet:
@@ -253,9 +247,5 @@ def cmd_stability(args, load_scene, parse_overrides, check_writable) -> int:
     return _save(smap, nc, csv, plot)
 
 
-def commands(load_scene, parse_overrides, check_writable) -> dict:
-    """The command functions, bound to ``cli``'s scene and output helpers."""
-    bind = lambda f: lambda args: f(args, load_scene, parse_overrides, check_writable)  # noqa: E731
-    return {"sweep": bind(cmd_sweep), "converge": bind(cmd_converge), "compare": bind(cmd_compare),
-            "stability": bind(cmd_stability)}
-
+#: The study commands by name, for the parser's dispatch.
+COMMANDS = {"sweep": cmd_sweep, "converge": cmd_converge, "compare": cmd_compare, "stability": cmd_stability}

@@ -1,7 +1,10 @@
-"""Figures of a run: the paper's Fig. 2 panels.
+"""Figures: the paper's Fig. 2 panels of a run, and the figures of the studies.
 
 Drawn with matplotlib's object API on the Agg canvas (no pyplot, no global
-backend state), so it works headless and inside other programs.
+backend state), so it works headless and inside other programs.  Every
+study figure comes from :func:`axes_for` (the caller's axes, or a new figure
+of one axes) and one drawing function of a table here, so the studies know
+no matplotlib; :func:`save_figure` writes a figure atomically.
 """
 
 from __future__ import annotations
@@ -10,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FIGURE_FORMATS", "figure_format", "plot_fig2"]
+__all__ = ["FIGURE_FORMATS", "axes_for", "draw_convergence", "draw_stability", "draw_work_precision",
+           "figure_format", "plot_fig2", "save_figure"]
 
 #: Line styles of the distributions, oldest first; the last output is solid (paper Fig. 2).
 _STYLES = ("--", "-.", ":", (0, (5, 1, 1, 1, 1, 1)), (0, (1, 3)), (0, (8, 2)))
@@ -52,9 +56,96 @@ def figure_format(path) -> str:
     return fmt
 
 
+def save_figure(fig, path):
+    """Write ``fig`` to ``path`` in the format of its extension, atomically; returns the path.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    path : str or os.PathLike
+
+    Returns
+    -------
+    pathlib.Path
+
+    Raises
+    ------
+    ValueError
+        If matplotlib cannot write the extension (see :func:`figure_format`).
+    """
+    from ._files import written
+
+    path = Path(path)
+    fmt = figure_format(path)
+    with written(path, suffix=f".tmp.{fmt}") as tmp:
+        fig.savefig(tmp, format=fmt)
+    return path
+
+
+def axes_for(ax=None, figsize=(6.0, 4.5)):
+    """``(figure, axes)`` to draw on: ``ax`` and its figure, or a new figure of one axes.
+
+    The new figure has the Agg canvas and a constrained layout, ``figsize``
+    in inches.
+    """
+    if ax is not None:
+        return ax.figure, ax
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize, constrained_layout=True)
+    FigureCanvasAgg(fig)
+    return fig, fig.add_subplot()
+
+
+def draw_convergence(table, *, refined, quantity, norm, reference, expected=(1, 2, 3), ax=None):
+    """Log-log error against ``h`` of a convergence table, with reference slopes ``expected``; the Figure."""
+    fig, ax = axes_for(ax, figsize=(5, 4))
+    t = table.dropna(subset=["error"])
+    ax.loglog(t["h"], t["error"], "o-k", label=f"{quantity}, {norm}")
+    if len(t):
+        h0, e0 = float(t["h"].iloc[0]), float(t["error"].iloc[0])
+        for p in expected:
+            ax.loglog(t["h"], e0 * (t["h"] / h0) ** p, ":", label=f"order {p}")
+    ax.set(xlabel=refined, ylabel=f"error ({reference})")
+    ax.legend(fontsize=8)
+    return fig
+
+
+def draw_work_precision(table, *, norm, ax=None):
+    """Log error against log minimum wall time of a work-precision table, one line per method; the Figure."""
+    fig, ax = axes_for(ax, figsize=(6, 4.5))
+    groups = table[table["status"] == "ok"].groupby("method", sort=False)
+    for k, (method, rows) in enumerate(groups):
+        ax.loglog(rows["wall_min"], rows["error"], "-", marker="osd^v<>"[k // 10 % 7], label=method)
+    ax.set(xlabel="wall time, minimum over repeats (s, compilation apart)", ylabel=f"error ({norm})")
+    ax.legend(fontsize=7)
+    return fig
+
+
+#: Colours of the stability classes, in the order of ``studies._stability.CLASSES``.
+_CLASS_COLOURS = ("#4caf50", "#ffb74d", "#ff9800", "#e65100", "#9c27b0", "#e53935", "#b71c1c", "#607d8b",
+                  "#000000")
+
+
+def draw_stability(grid, classes, *, ax=None):
+    """Heat map of a scene x method table of classes, one colour per class of ``classes``; the Figure."""
+    from matplotlib.colors import ListedColormap
+
+    fig, ax = axes_for(ax, figsize=(1.2 + 0.9 * grid.shape[1], 1.0 + 0.35 * grid.shape[0]))
+    codes = grid.map(list(classes).index).to_numpy(dtype=float)
+    ax.imshow(codes, cmap=ListedColormap(_CLASS_COLOURS[:len(classes)]), vmin=-0.5, vmax=len(classes) - 0.5,
+              aspect="auto")
+    ax.set_xticks(range(grid.shape[1]), grid.columns, rotation=45, ha="right", fontsize=7)
+    ax.set_yticks(range(grid.shape[0]), grid.index, fontsize=7)
+    for (i, j), value in np.ndenumerate(grid.to_numpy()):
+        ax.text(j, i, value, ha="center", va="center", fontsize=5, color="white")
+    return fig
+
+
 def _as_dataset(data):
-    if hasattr(data, "to_xarray") and not hasattr(data, "data_vars"):
-        data = data.to_xarray()
+    if hasattr(data, "to_dataset") and not hasattr(data, "data_vars"):
+        data = data.to_dataset()
     missing = [v for v in ("phi", "sbar") if v not in data.variables]
     missing += [c for c in ("t", "z", "s") if c not in data.coords]
     if missing:
@@ -96,7 +187,7 @@ def plot_fig2(data, path, *, times=None):
     Parameters
     ----------
     data : xarray.Dataset or Result
-        A dataset as written by :meth:`Result.to_xarray` (or read back from
+        A dataset as written by :meth:`Result.to_dataset` (or read back from
         ``polyseg run --out``), or a :class:`~polyseg_mol.Result`.
     path : str or os.PathLike
         Output file; its extension picks the format (``.png``, ``.pdf``, ...).
@@ -119,7 +210,7 @@ def plot_fig2(data, path, *, times=None):
     from matplotlib.figure import Figure
 
     path = Path(path)
-    fmt = figure_format(path)
+    figure_format(path)  # a format matplotlib cannot write is refused before drawing
     ds = _as_dataset(data)
     t, z, s = (np.asarray(ds[c].values, dtype=float) for c in ("t", "z", "s"))
     sbar = np.asarray(ds["sbar"].transpose("t", "z").values, dtype=float)
@@ -155,8 +246,4 @@ def plot_fig2(data, path, *, times=None):
     fig.legend(handles, labels, loc="outside lower center", ncols=min(len(idx), 6), frameon=False,
                fontsize="small")
 
-    from ._files import written
-
-    with written(path, suffix=f".tmp.{fmt}") as tmp:
-        fig.savefig(tmp, format=fmt)
-    return path
+    return save_figure(fig, path)

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..exact._error import field_norms
+from ._protocol import Study
 from ._sweep import sweep
 from ._transfer import coarsen
 
@@ -36,8 +37,11 @@ ASYMPTOTIC = 0.15
 
 
 @dataclass
-class Convergence:
-    """A convergence study's table (a ``pandas.DataFrame``, one row per level) and its setting."""
+class Convergence(Study):
+    """A convergence study's table (a ``pandas.DataFrame``, one row per level) and its setting.
+
+    Follows the :class:`~polyseg_mol.studies.Study` protocol.
+    """
 
     table: object
     refined: str
@@ -45,24 +49,17 @@ class Convergence:
     norm: str
     reference: str
 
-    def plot(self, path, expected=(1, 2, 3)):
-        """Log-log error against ``h``, with reference slopes ``expected``; returns the path."""
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
+    @property
+    def attrs(self) -> dict:
+        """``refined``, ``quantity``, ``norm`` and ``reference``."""
+        return {"refined": self.refined, "quantity": self.quantity, "norm": self.norm, "reference": self.reference}
 
-        t = self.table.dropna(subset=["error"])
-        fig = Figure(figsize=(5, 4), constrained_layout=True)
-        FigureCanvasAgg(fig)
-        ax = fig.add_subplot()
-        ax.loglog(t["h"], t["error"], "o-k", label=f"{self.quantity}, {self.norm}")
-        if len(t):
-            h0, e0 = float(t["h"].iloc[0]), float(t["error"].iloc[0])
-            for p in expected:
-                ax.loglog(t["h"], e0 * (t["h"] / h0) ** p, ":", label=f"order {p}")
-        ax.set(xlabel=self.refined, ylabel=f"error ({self.reference})")
-        ax.legend(fontsize=8)
-        fig.savefig(path)
-        return path
+    def plot(self, ax=None, expected=(1, 2, 3)):
+        """Log-log error against ``h``, with reference slopes ``expected``; returns the Figure."""
+        from ..io.plotting import draw_convergence
+
+        return draw_convergence(self.table, refined=self.refined, quantity=self.quantity, norm=self.norm,
+                                reference=self.reference, expected=expected, ax=ax)
 
 
 def _values(scene, ds, key, levels, quantity, times):

@@ -27,6 +27,7 @@ import numpy as np
 from ..problem._scene import Scene
 from ._executors import executor as make_executor
 from ._points import Point
+from ._protocol import Study
 from ._worker import check_quantities
 
 THRESHOLDS = {"mass": 1e-8, "partition": 1e-6, "negative": 1e-10}
@@ -90,8 +91,11 @@ def relative_min_phi(result):
 
 
 @dataclass
-class StabilityMap:
-    """The classification of every (scene, method): ``table`` (pandas DataFrame) and a heat map."""
+class StabilityMap(Study):
+    """The classification of every (scene, method): ``table`` (pandas DataFrame) and a heat map.
+
+    Follows the :class:`~polyseg_mol.studies.Study` protocol.
+    """
 
     table: object
 
@@ -100,26 +104,16 @@ class StabilityMap:
         return self.table.pivot(index="scene", columns="method", values="class").loc[
             list(dict.fromkeys(self.table["scene"])), list(dict.fromkeys(self.table["method"]))]
 
-    def plot(self, path):
-        """The heat map of classes, one colour per class; returns the path."""
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.colors import ListedColormap
-        from matplotlib.figure import Figure
+    @property
+    def attrs(self) -> dict:
+        """The thresholds of the invariant classes (:data:`THRESHOLDS`), as ``threshold_<class>``."""
+        return {f"threshold_{k}": v for k, v in THRESHOLDS.items()}
 
-        grid = self.grid()
-        codes = grid.map(CLASSES.index).to_numpy(dtype=float)
-        colours = ["#4caf50", "#ffb74d", "#ff9800", "#e65100", "#9c27b0", "#e53935", "#b71c1c", "#607d8b",
-                   "#000000"]
-        fig = Figure(figsize=(1.2 + 0.9 * grid.shape[1], 1.0 + 0.35 * grid.shape[0]), constrained_layout=True)
-        FigureCanvasAgg(fig)
-        ax = fig.add_subplot()
-        ax.imshow(codes, cmap=ListedColormap(colours), vmin=-0.5, vmax=len(CLASSES) - 0.5, aspect="auto")
-        ax.set_xticks(range(grid.shape[1]), grid.columns, rotation=45, ha="right", fontsize=7)
-        ax.set_yticks(range(grid.shape[0]), grid.index, fontsize=7)
-        for (i, j), value in np.ndenumerate(grid.to_numpy()):
-            ax.text(j, i, value, ha="center", va="center", fontsize=5, color="white")
-        fig.savefig(path)
-        return path
+    def plot(self, ax=None):
+        """The heat map of classes, one colour per class; returns the Figure."""
+        from ..io.plotting import draw_stability
+
+        return draw_stability(self.grid(), CLASSES, ax=ax)
 
 
 def stability(methods=DEFAULT_METHODS, scenes=None, *, timeout=60.0, workers=None, scheduler=None,

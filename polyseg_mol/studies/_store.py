@@ -14,44 +14,38 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io._files import written
+from ..io import DatasetParts, read, save
+
+SUFFIX = ".nc"
 
 
 class PointStore:
-    """A directory of finished points."""
+    """A directory of finished points, each a dataset written through :func:`polyseg_mol.io.save`."""
 
     def __init__(self, directory):
         self.directory = Path(directory)
 
     def path(self, k: int) -> Path:
-        return self.directory / f"point-{k:05d}.nc"
+        return self.directory / f"point-{k:05d}{SUFFIX}"
 
     def save(self, k: int, key: str, record: dict) -> None:
-        import netCDF4
-
+        data = {}
+        for name, value in record["values"].items():
+            value = np.asarray(value, dtype=float)
+            data[name] = (tuple(f"{name}_{d}" for d in range(value.ndim)), value, {})
+        attrs = {"key": key, "status": record["status"], "message": record["message"],
+                 "stats": json.dumps(record["stats"])}
         self.directory.mkdir(parents=True, exist_ok=True)
-        with written(self.path(k)) as tmp, netCDF4.Dataset(tmp, "w") as nc:
-            nc.setncattr("key", key)
-            nc.setncattr("status", record["status"])
-            nc.setncattr("message", record["message"])
-            nc.setncattr("stats", json.dumps(record["stats"]))
-            for name, value in record["values"].items():
-                value = np.asarray(value, dtype=float)
-                dims = tuple(f"{name}_{d}" for d in range(value.ndim))
-                for dim, n in zip(dims, value.shape, strict=True):
-                    nc.createDimension(dim, n)
-                nc.createVariable(name, "f8", dims)[...] = value
+        save(self.path(k), DatasetParts(data=data, attrs=attrs))
 
     def load(self, k: int, key: str) -> dict | None:
         """The stored record of point ``k`` if it did the work ``key``, else None."""
-        import netCDF4
-
         path = self.path(k)
         if not path.exists():
             return None
-        with netCDF4.Dataset(path) as nc:
-            if nc.getncattr("key") != key:
-                return None
-            values = {name: np.array(var[...], dtype=float) for name, var in nc.variables.items()}
-            return {"status": nc.getncattr("status"), "message": nc.getncattr("message"),
-                    "stats": json.loads(nc.getncattr("stats")), "values": values}
+        parts = read(path)
+        if parts.attrs.get("key") != key:
+            return None
+        values = {name: np.array(values, dtype=float) for name, (_, values, _) in parts.data.items()}
+        return {"status": str(parts.attrs["status"]), "message": str(parts.attrs["message"]),
+                "stats": json.loads(parts.attrs["stats"]), "values": values}

@@ -70,6 +70,14 @@ def sweep(scene, vary, *, method="tvd", outputs=None, zip=False, workers=None, s
         process that ran the point, so far; NaN where a method or a failed point has none) and
         the quantities (NaN for a failed point).  Attribute ``computed`` is
         the number of points run, ``loaded`` the number read from ``store``.
+
+    Notes
+    -----
+    The studies (:class:`~polyseg_mol.studies.Study`) are built on this
+    dataset; a sweep returns it as it is, since it already is what a study's
+    :meth:`~polyseg_mol.studies.Study.to_dataset` gives (its per-point
+    scalars as a table: ``ds[names].to_dataframe()``) and has no one figure.
+    :func:`polyseg_mol.io.save` writes it by suffix (``.nc``).
     """
     if not isinstance(scene, Scene):
         raise ValueError(f"scene: expected a polyseg_mol.Scene, got {type(scene).__name__}")

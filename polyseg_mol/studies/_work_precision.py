@@ -20,6 +20,7 @@ import numpy as np
 
 from ..exact._error import field_norms
 from ..integrators import get_integrator
+from ._protocol import Study
 from ._sweep import sweep
 
 DEFAULT_RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
@@ -29,11 +30,19 @@ NORMS = ("l1", "l2", "max")
 
 
 @dataclass
-class WorkPrecision:
-    """The work-precision table (pandas DataFrame, one row per method and setting) and its summaries."""
+class WorkPrecision(Study):
+    """The work-precision table (pandas DataFrame, one row per method and setting) and its summaries.
+
+    Follows the :class:`~polyseg_mol.studies.Study` protocol.
+    """
 
     table: object
     norm: str
+
+    @property
+    def attrs(self) -> dict:
+        """``norm``."""
+        return {"norm": self.norm}
 
     @property
     def pareto(self):
@@ -59,21 +68,11 @@ class WorkPrecision:
             out[method] = float(np.exp(np.interp(target, e, w))) if e[0] <= target <= e[-1] else math.nan
         return out
 
-    def plot(self, path):
-        """Log error against log wall time, one line per method; returns the path."""
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
+    def plot(self, ax=None):
+        """Log error against log wall time, one line per method; returns the Figure."""
+        from ..io.plotting import draw_work_precision
 
-        fig = Figure(figsize=(6, 4.5), constrained_layout=True)
-        FigureCanvasAgg(fig)
-        ax = fig.add_subplot()
-        groups = self.table[self.table["status"] == "ok"].groupby("method", sort=False)
-        for k, (method, rows) in enumerate(groups):
-            ax.loglog(rows["wall_min"], rows["error"], "-", marker="osd^v<>"[k // 10 % 7], label=method)
-        ax.set(xlabel="wall time, minimum over repeats (s, compilation apart)", ylabel=f"error ({self.norm})")
-        ax.legend(fontsize=7)
-        fig.savefig(path)
-        return path
+        return draw_work_precision(self.table, norm=self.norm, ax=ax)
 
 
 def _settings(methods, settings):

@@ -1,0 +1,136 @@
+"""What every ``polyseg`` command shares: the scene options, scene loading, ``--set`` and output checks.
+
+The run and study commands import these directly.  An output is checked
+before any work (:func:`output_file`, :func:`figure_file`): its directory
+exists and takes a new file, and its suffix names a format that holds what
+goes there; a bad one is one ``ValueError`` naming the option.
+"""
+
+from __future__ import annotations
+
+import os
+import tomllib
+from pathlib import Path
+
+from .. import integrators as _integrators
+from ..io._files import check_writable
+from ..io._formats import format_for
+from ..problem._scene import Scene, builtin_scenes
+
+__all__ = ["add_scene_arguments", "check_writable", "figure_file", "load_scene", "output_file", "parse_overrides",
+           "parse_value", "scene_from"]
+
+
+def add_scene_arguments(parser) -> None:
+    """The scene, method, ``--set`` and tolerance options that ``run`` and the study commands share."""
+    parser.add_argument("scene", metavar="SCENE", help="built-in scene name or path to a .toml scene file")
+    parser.add_argument("--method", default="tvd", help="integrator (see 'polyseg methods'); default tvd")
+    parser.add_argument("--set", dest="overrides", metavar="KEY=VALUE", action="append", default=[],
+                        help="override a scene field, value in TOML syntax (repeatable), "
+                             "e.g. physics.C=0.5, sizes.values=[0.4,1.0], numerics.limiter=minmod")
+    parser.add_argument("--rtol", type=float, help="relative tolerance (adaptive methods only)")
+    parser.add_argument("--atol", type=float, help="absolute tolerance (adaptive methods only)")
+    parser.add_argument("--cfl", type=float, help="CFL fraction of the stable step (explicit TVD methods)")
+    parser.add_argument("--backend", choices=_integrators.BACKENDS,
+                        help="array library of the RHS for cvode, cvode-gmres and scipy-*; default auto")
+    parser.add_argument("--quiet", "-q", action="store_true", help="print nothing but errors")
+
+
+def parse_value(text: str):
+    """Parse a ``--set`` value as a TOML value, falling back to the bare string.
+
+    Parameters
+    ----------
+    text : str
+        The text after ``=``, e.g. ``"0.5"``, ``"[0.4, 1.0]"``, ``"minmod"``.
+
+    Returns
+    -------
+    object
+        The TOML value (int, float, bool, str, list, table), or ``text`` itself
+        when it is not a single valid TOML value.
+    """
+    try:
+        parsed = tomllib.loads(f"v = {text}")
+    except tomllib.TOMLDecodeError:
+        return text
+    if set(parsed) != {"v"}:  # e.g. a value smuggling in a second key
+        return text
+    return parsed["v"]
+
+
+def parse_overrides(items) -> dict:
+    """Turn ``["key=value", ...]`` into a dict of dotted keys to parsed values.
+
+    Parameters
+    ----------
+    items : iterable of str
+        The ``--set`` arguments.
+
+    Returns
+    -------
+    dict
+
+    Raises
+    ------
+    ValueError
+        If an item has no ``=`` or an empty key.
+    """
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ValueError(f"--set: expected KEY=VALUE (e.g. physics.C=0.5), got {item!r}")
+        out[key] = parse_value(value.strip())
+    return out
+
+
+def load_scene(spec: str) -> Scene:
+    """A built-in scene by name, or a scene read from a TOML file path.
+
+    Parameters
+    ----------
+    spec : str
+        Built-in name (``polyseg scenes``) or path to a ``.toml`` file.  A
+        spec ending in ``.toml`` or holding a path separator is a path; else a
+        built-in name wins over a file of the same name.
+
+    Returns
+    -------
+    Scene
+    """
+    path = Path(spec)
+    looks_like_path = spec.endswith(".toml") or os.sep in spec or bool(os.altsep and os.altsep in spec)
+    if looks_like_path or (spec not in builtin_scenes() and path.is_file()):
+        return Scene.from_toml(path)
+    return Scene.builtin(spec)
+
+
+def scene_from(args) -> Scene:
+    """The scene of a command's ``SCENE`` argument with its ``--set`` overrides applied."""
+    scene = load_scene(args.scene)
+    overrides = parse_overrides(args.overrides)
+    return scene.override(overrides) if overrides else scene
+
+
+def output_file(path, option: str, kind: str = "dataset") -> Path:
+    """``path`` checked as a new ``kind`` file (:func:`check_writable`, and a suffix that holds ``kind``)."""
+    path = check_writable(path, option)
+    try:
+        format_for(path, kind)
+    except ValueError as exc:
+        raise ValueError(f"{option}: {exc}") from None
+    return path
+
+
+def figure_file(path, option: str) -> Path:
+    """``path`` checked as a new figure file: writable, with an extension matplotlib writes."""
+    path = check_writable(path, option)
+    from ..io.plotting import figure_format  # imports matplotlib: only when a figure is asked for
+
+    try:
+        figure_format(path)
+    except ValueError as exc:
+        raise ValueError(f"{option}: {exc}") from None
+    return path
