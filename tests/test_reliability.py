@@ -202,13 +202,15 @@ def test_a_signal_during_a_run_ends_the_cli_with_a_message_and_the_old_file_unto
     assert proc.poll() is None  # still solving
     proc.send_signal(signum)
     _, err = proc.communicate(timeout=20)
-    assert proc.returncode == code and f"polyseg: error: {word}" in err and "Traceback" not in err
+    assert proc.returncode == code and f"polyseg: error: {word}" in err and "Traceback" not in err, err[-500:]
     assert out.read_bytes() == b"old" and sorted(p.name for p in tmp_path.iterdir()) == ["r.nc"]
 
 
 def test_ctrl_c_inside_a_compiled_diffrax_program_ends_the_cli_at_once(tmp_path):
     """Compiling and running the diffrax program are each one long XLA call, in which the main thread
-    runs no signal handler: the CLI solves in a thread and waits in the main one."""
+    runs no signal handler: the CLI solves in a thread and waits in the main one.  The process then
+    ends without interpreter finalisation, which would abort (SIGABRT, ``terminate called ...``) when
+    the XLA call returns into the finalising interpreter, as it often did on loaded CPUs."""
     out = tmp_path / "r.nc"
     cmd = [sys.executable, "-m", "polyseg_mol", "run", "paper-fig2", "--method", "diffrax-tsit5", "--no-cache",
            "--set", "grid.nz=300", "--out", str(out)]  # well over a minute, most of it in XLA
@@ -217,8 +219,28 @@ def test_ctrl_c_inside_a_compiled_diffrax_program_ends_the_cli_at_once(tmp_path)
     assert proc.poll() is None
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=30)  # measured: 0.4 to 0.6 s after the signal (before: still running at 40 s)
-    assert proc.returncode == 130 and "polyseg: error: interrupted" in err and "Traceback" not in err
+    assert proc.returncode == 130 and "polyseg: error: interrupted" in err and "Traceback" not in err, err[-500:]
     assert list(tmp_path.iterdir()) == []
+
+
+def test_an_interrupt_that_leaves_the_work_running_ends_the_process_without_finalisation():
+    """After Ctrl-C the solve thread may still be inside an XLA call, which a finalising interpreter
+    cannot end safely: the entry point's exit status flushes the output and ends the process at once
+    (no atexit handler runs), with the command's code.  The interrupted wait must still see the work
+    running, which ``Thread.join`` interrupted by Ctrl-C misreports in Python 3.11."""
+    child = textwrap.dedent("""
+        import atexit, os, signal, time
+        from polyseg_mol.cli._signals import exit_status, interruptible, work_left_running
+        print("done", interruptible(lambda: 7), work_left_running(), exit_status(0))
+        atexit.register(print, "finalised")
+        try:  # Ctrl-C from the work itself: the main thread is then surely waiting for it
+            interruptible(lambda: (os.kill(os.getpid(), signal.SIGINT), time.sleep(60)))
+        except KeyboardInterrupt:
+            print("interrupted", work_left_running())
+            raise SystemExit(exit_status(130))
+        """)
+    proc = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True, timeout=30)
+    assert (proc.returncode, proc.stdout, proc.stderr) == (130, "done 7 False 0\ninterrupted True\n", "")
 
 
 @pytest.mark.parametrize("signum, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
