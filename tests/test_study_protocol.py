@@ -8,6 +8,7 @@ test_work_precision and test_stability run them).
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import matplotlib
 import numpy as np
@@ -78,6 +79,9 @@ def test_plot_draws_on_the_axes_given(name):
     other = fig.add_subplot(2, 1, 2)
     assert STUDIES[name]().plot(ax=other) is fig
     assert other.has_data() and len(fig.axes) == 2
+    with pytest.raises(ValueError, match=r"ax: a matplotlib Axes to draw on, got PosixPath\('f.png'\); to write "
+                       r"a file, save_figure\(study.plot\(\), path\)"):
+        STUDIES[name]().plot(Path("f.png"))
 
 
 def test_a_study_goes_through_the_output_seam(tmp_path):

@@ -89,6 +89,9 @@ def axes_for(ax=None, figsize=(6.0, 4.5)):
     in inches.
     """
     if ax is not None:
+        if not hasattr(ax, "add_artist"):
+            raise ValueError(f"ax: a matplotlib Axes to draw on, got {ax!r}; to write a file, "
+                             "save_figure(study.plot(), path)")
         return ax.figure, ax
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
