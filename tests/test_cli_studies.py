@@ -47,6 +47,21 @@ def test_converge_reports_orders_and_writes_them(tmp_path, capsys):
     rows = list(csv.DictReader(open(out.with_suffix(".csv"))))
     assert "order" in rows[0] and abs(float(rows[1]["order"]) - 1.0) < 0.1
     assert (tmp_path / "conv.png").stat().st_size > 0 and out.exists()
+    with xr.open_dataset(out) as ds:  # the study's dataset, its settings as attributes
+        assert (ds.attrs["refined"], ds.attrs["source"]) == ("cfl", "polyseg_mol.studies.Convergence")
+        assert ds["order"].values[1] == pytest.approx(float(rows[1]["order"]))
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--out", "{tmp}/t.csv"], "--out: '{tmp}/t.csv': '.csv' is CSV, which holds a table, not a dataset"),
+    (["--out", "{tmp}/t.txt"], "--out: '{tmp}/t.txt': the suffix '.txt' names no known format"),
+    (["--plot", "{tmp}/c.xyz"], "--plot: figure format 'xyz'"),
+])
+def test_study_outputs_are_checked_before_any_work(extra, message, tmp_path, capsys):
+    extra = [a.replace("{tmp}", str(tmp_path)) for a in extra]
+    assert main(["converge", "paper-fig2", "--refine", "nz=10,20", *extra]) == 2
+    assert message.replace("{tmp}", str(tmp_path)) in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
 
 
 @pytest.mark.parametrize("extra, message", [
