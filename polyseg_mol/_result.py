@@ -22,6 +22,9 @@ class Result:
     ----------
     scene : Scene
         The scene that was solved.
+    model : Model
+        The model of the scene (``Model.from_scene(scene)``), which the
+        diagnostics evaluate.
     method : str
         Integrator name.
     t : ndarray, shape (nt,)
@@ -53,6 +56,9 @@ class Result:
     Two results are equal (``==``) when their scenes, methods, backends,
     options, output times, ``phi`` (exactly), statistics, compile times and
     steady times are; the model is not compared, since the scene defines it.
+    Two runs of one scene differ at least in their wall times: equality says
+    that a result is the same record (read back, unpickled), not that two
+    runs agree, which ``np.array_equal(a.phi, b.phi)`` says.
     :meth:`save` writes a result to a file that :func:`load` reads back equal,
     and a result pickles as what defines it, its model rebuilt from the scene
     on unpickling (a model holds compiled programs, which do not pickle).
