@@ -261,6 +261,19 @@ def test_an_integrator_defined_outside_the_package_solves_through_solve(solved):
     assert 0 < np.max(np.abs(result.phi - reference.phi)) < 0.02
 
 
+def test_a_method_class_must_declare_what_the_loop_reads():
+    body = {"name": "test-incomplete", "description": "no options", "start": None, "advance": None,
+            "state_at": None}
+    with pytest.raises(ValueError, match="method 'test-incomplete' must declare the option max_steps"):
+        type("Incomplete", (integrators.Integrator,), body)
+    with pytest.raises(ValueError, match="must declare the options rtol, atol"):
+        type("Incomplete", (integrators.Integrator,),
+             {**body, "adaptive": True, "options": (integrators.max_steps(10),)})
+    with pytest.raises(ValueError, match="must declare a description"):
+        type("Incomplete", (integrators.Integrator,), {"name": "test-incomplete"})
+    assert "test-incomplete" not in pm.METHODS
+
+
 def test_the_package_methods_cannot_be_unregistered():
     with pytest.raises(ValueError, match="'tvd' is one of polyseg_mol's own methods"):
         integrators.unregister("tvd")

@@ -64,6 +64,18 @@ def unregister(name: str) -> type[Integrator]:
     return _REGISTRY.pop(name)
 
 
+def _undeclared(cls) -> str | None:
+    """What a method class must declare and does not: the loop reads these of every method."""
+    if not isinstance(cls.name, str) or not cls.name:
+        return "a non-empty string name"
+    if not isinstance(getattr(cls, "description", None), str):
+        return "a description (one line for polyseg methods)"
+    declared = {o.name for o in cls.options}
+    needed = ["max_steps", *(("rtol", "atol") if cls.adaptive else ())]
+    absent = [n for n in needed if n not in declared]
+    return f"the option{'s' if len(absent) > 1 else ''} {', '.join(absent)}" if absent else None
+
+
 class Integrator(abc.ABC):
     """Base class of the integrators: one instance integrates one run of one model.
 
@@ -129,6 +141,9 @@ class Integrator(abc.ABC):
         if "name" in cls.__dict__:
             if cls.name in _REGISTRY:
                 raise ValueError(f"method {cls.name!r} is registered twice")
+            missing = _undeclared(cls)
+            if missing:
+                raise ValueError(f"method {cls.name!r} must declare {missing}")
             _REGISTRY[cls.name] = cls
 
     def __init__(self, model, **options):
