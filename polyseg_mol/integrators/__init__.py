@@ -28,7 +28,9 @@ this package or not):
 3. **Declare its options** as a tuple of :class:`Option` (:class:`Real`,
    :class:`Integer`, :class:`Choice`, :class:`Flag`; :func:`tolerances`
    and :func:`max_steps` give the common ones).  Every method declares
-   ``max_steps``.  The constructor validates the values, then asks
+   ``max_steps`` (and an adaptive one ``rtol`` and ``atol``): a class
+   without them is refused when it is defined.  The constructor validates
+   the values, then asks
    :meth:`Integrator.unsupported` whether the method can serve the model;
    both fail with a ``ValueError`` before any work.
 4. **Implement the stepping contract** that the loop drives:
