@@ -47,7 +47,7 @@ class CVODE(SundialsIntegrator):
 
     def start(self, y0, t_eval, t_end, steady_tol, run):
         sun = run.imported("sksundae")
-        self.backend = resolve(self.model, self.settings.get("backend", "jax"))
+        self.backend = resolve(self.model, self.settings.get("backend", type(self).backend))
         self._f = rhs_function(self.model, self.backend, run, y0)
         stats = run.stats
 
@@ -81,6 +81,7 @@ class CVODESparse(CVODE):
     description = "SUNDIALS CVODE BDF, exact coloured-AD Jacobian, sparse LU (SuperLU_MT)"
     linear_solver = SparseExact()
     options = tuple(o for o in CVODE.options if o.name != "backend")
+    backend = "jax"
     takes_forcing = False
     exact_jacobian = True
 
