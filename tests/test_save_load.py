@@ -39,7 +39,7 @@ CASES = ["tvd", "cvode", "steady", "not steady", "manufactured"]
 
 def test_the_runs_cover_what_a_file_must_keep(runs):
     assert runs["tvd"].options == {"cfl": 0.3} and runs["cvode"].options == {"rtol": 1e-6, "atol": 1e-10}
-    assert runs["cvode"].stats["linear_solves"] is None and runs["cvode"].compile_times
+    assert runs["cvode"].stats["linear_solves"] is None
     assert runs["steady"].t_steady is not None and runs["steady"].options == {"steady_tol": 0.05}
     assert runs["not steady"].t_steady is None and runs["not steady"].closest_steady is not None
     assert runs["manufactured"].model.forcing is not None
@@ -59,6 +59,11 @@ def test_load_of_save_is_the_result(case, runs, tmp_path):
         np.testing.assert_array_equal(getattr(back, name), getattr(r, name), err_msg=name)
     assert [type(back.stats[k]) for k in r.stats] == [type(v) for v in r.stats.values()]
     assert pm.Result.open(path) == r
+
+
+def test_compile_times_come_back(runs, tmp_path):
+    r = dataclasses.replace(runs["tvd"], compile_times={"import jax": 2.5, "rhs": 0.125}, backend="jax")
+    assert pm.load(r.save(tmp_path / "run.nc")) == r and r != runs["tvd"]
 
 
 @pytest.mark.parametrize("case", ["tvd", "not steady"])
