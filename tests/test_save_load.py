@@ -114,7 +114,7 @@ def test_load_refuses_what_is_no_run(runs, tmp_path):
     with pytest.raises(FileNotFoundError, match="missing.nc': no such file"):
         pm.load(tmp_path / "missing.nc")
     (tmp_path / "junk.nc").write_text("not netCDF")
-    with pytest.raises(ValueError, match="junk.nc': cannot read it as netCDF"):
+    with pytest.raises(ValueError, match=r"junk.nc': cannot read it as netCDF \(NetCDF: Unknown file format\)"):
         pm.load(tmp_path / "junk.nc")
     xr.Dataset({"x": ("n", np.arange(3.0))}).to_netcdf(tmp_path / "other.nc")
     with pytest.raises(ValueError, match="other.nc': not a run saved by Result.save: it has no 'scene_toml'"):

@@ -85,7 +85,7 @@ def read(path) -> DatasetParts:
     try:
         nc = netCDF4.Dataset(path)
     except OSError as exc:
-        reason = str(exc).split(":")[0] or type(exc).__name__
+        reason = exc.strerror or str(exc) or type(exc).__name__
         raise ValueError(f"{str(path)!r}: cannot read it as netCDF ({reason})") from None
     with nc:
         nc.set_auto_mask(False)
