@@ -210,7 +210,7 @@ class Result:
             "s": ("s", self.s, {"units": "1", "long_name": "grainsize in units of the largest grain"}),
             "weight": ("s", self.weights, {"units": "1", "long_name": "quadrature weight of each size class"}),
         }
-        attrs = {"method": self.method, "backend": self.backend, "shear": self.model.shear,
+        attrs = {"method": self.method, "backend": self.backend, "shear": self.model.shear.name,
                  "scene_name": self.scene.name, "scene_toml": self.scene.to_toml(), "source": "polyseg_mol"}
         attrs["options"] = json.dumps(self.options, default=_plain)
         attrs["compile_times"] = json.dumps(self.compile_times or {}, default=_plain)

@@ -9,13 +9,17 @@ under Bagnold's.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import pytest
 import xarray as xr
 
 import polyseg_mol as pm
+from polyseg_mol import exact
 from polyseg_mol.cli import main
 from polyseg_mol.model._mixture import initial_phi
+from polyseg_mol.model._shear import PROFILES, Bagnold, ShearProfile, Uniform, shear_profile
 
 BIMIX = dict(sizes=[0.5, 1.0], mixture="fractions", fractions=[0.3, 0.7], C=1.0, D=0.0, nz=10, t_end=2.0)
 
@@ -43,7 +47,8 @@ def test_diagnostics_follow_the_profile():
     np.testing.assert_allclose(uniform.shear_rate(phi), K, rtol=1e-15)
     np.testing.assert_allclose(uniform.velocity(phi), K * uniform.grid.centres, rtol=1e-14)
     bagnold = pm.Model.from_scene(pm.Scene(**BIMIX, **rheology))
-    assert bagnold.shear == "bagnold" and bagnold is not uniform
+    assert bagnold.shear == Bagnold() and bagnold.shear.name == "bagnold" and bagnold is not uniform
+    assert uniform.shear == Uniform() and str(uniform.shear) == "uniform" and uniform.shear != bagnold.shear
 
 
 def test_unknown_profile_names_the_field():
@@ -84,3 +89,61 @@ def test_command_line_and_netcdf_carry_the_profile(tmp_path, capsys):
         assert ds.attrs["shear"] == "uniform"
         assert 'shear = "uniform"' in ds.attrs["scene_toml"]
         np.testing.assert_allclose(ds["shear_rate"].values, 1.0)
+
+
+@dataclass(frozen=True)
+class Tapered(ShearProfile):
+    """A profile defined here alone: ``gammadot / K = 1 - z / 2``, whatever the mean size."""
+
+    name = "test-tapered"
+
+    def face_table(self, z):
+        return 1.0 - 0.5 * z
+
+    def scaled_factor(self, scale, table, sbar, xp):
+        return (scale * table)[:, None]
+
+    def largest_factor(self, table, s_min):
+        return float(table.max(initial=0.0))
+
+    def continuous_factor(self, z, sbar, xp):
+        return 1.0 - 0.5 * z
+
+    def factor_and_slope(self, z, sbar):
+        return 1.0 - 0.5 * z, 0.0
+
+    def shear_rate(self, z, sbar):
+        return np.broadcast_to(1.0 - 0.5 * z, sbar.shape).copy()
+
+    def downslope_velocity(self, faces, centres, sbar):
+        return np.broadcast_to(centres - 0.25 * centres**2, sbar.shape).copy()
+
+
+def test_profiles_are_a_registry_of_classes():
+    assert PROFILES["bagnold"] is Bagnold and PROFILES["uniform"] is Uniform and PROFILES["test-tapered"] is Tapered
+    assert shear_profile("uniform") == Uniform() and Uniform.constant and not Bagnold.constant
+    with pytest.raises(ValueError, match=r"physics.shear: unknown shear profile 'linear'; choose one of bagnold, "
+                                         r"uniform"):
+        shear_profile("linear")
+    with pytest.raises(ValueError, match="shear profile 'uniform' is registered already by Uniform"):
+        type("Other", (Uniform,), {"name": "uniform"})
+
+
+def test_a_new_profile_is_one_class():
+    """The scene accepts its name; the flux, the diagnostics and the exact steady state follow it."""
+    scene = pm.Scene(**BIMIX, shear="test-tapered")
+    model = pm.Model.from_scene(scene)
+    phi = initial_phi(scene)
+    (sa, sb), (pa, pb) = scene.sizes, scene.fractions
+    sbar = pa * sa + pb * sb
+    expected = scene.C * pa * pb * (sa - sb) / sbar * (1.0 - 0.5 * model.grid.faces[1:-1])
+    np.testing.assert_allclose(model.segregation.flux(phi, np)[:, 0], expected, rtol=1e-14)
+    np.testing.assert_allclose(model.shear_rate(phi), 1.0 - 0.5 * model.grid.centres, rtol=1e-15)
+    # the fastest trace (s_b / s_a - 1 = 1) at the lowest interior face, where the factor is largest
+    assert model.segregation.separated_rate() == pytest.approx(scene.C * (1.0 - 0.5 / scene.nz) * scene.nz)
+    assert pm.Scene.from_dict(__import__("tomllib").loads(scene.to_toml())) == scene
+    diffusive = scene.replace(C=0.3, D=0.05, nz=40, limiter="vanalbada")
+    model = pm.Model.from_scene(diffusive)
+    residual = lambda shear: np.mean(np.abs(model.tendency(  # noqa: E731
+        exact.steady_state(diffusive.replace(shear=shear)).cell_averages(40), np)))
+    assert residual("test-tapered") < 0.2 * min(residual("uniform"), residual("bagnold"))

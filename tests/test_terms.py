@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 
 import polyseg_mol as pm
+from polyseg_mol.integrators._causes import limiter, sharp_fronts
 from polyseg_mol.linalg._jacobian import half_bandwidth, structure
 from polyseg_mol.model._diagnostics import steady_criterion
 from polyseg_mol.model._jax import compiled, jax_modules
 from polyseg_mol.model._model import Model
-from polyseg_mol.model._terms import Diffusion, Segregation
+from polyseg_mol.model._terms import TERMS, Diffusion, Segregation
 
 
 def test_a_scene_builds_only_the_terms_it_needs():
@@ -23,6 +24,24 @@ def test_a_scene_builds_only_the_terms_it_needs():
     buoyant = Model.from_scene(pm.Scene(s_min=0.5, s_max=1.0, ns=2, density=[1.0, 3.0], D=0.0))
     assert buoyant.segregation.n_means == 2
     assert Model.from_scene(pm.Scene(sizes=[0.5, 1.0], density=[2.0, 2.0])).segregation.density is None
+
+
+def test_the_package_terms_head_the_table_and_declare_what_their_readers_need():
+    assert list(TERMS)[:2] == ["segregation", "diffusion"]
+    assert TERMS["segregation"] is Segregation and TERMS["diffusion"] is Diffusion
+    assert not Segregation.slot and not Diffusion.slot  # physics.C and physics.D switch them on
+    assert Segregation.manufactured and Diffusion.manufactured
+    assert Segregation.steady_closed_form and Diffusion.steady_closed_form
+    assert Segregation.carries_means and not Diffusion.couples_sizes
+    model = Model.from_scene(pm.Scene(sizes=[0.5, 1.0], C=1.0, D=0.01, limiter="minmod"))
+    seg, diff = model.terms
+    assert (seg.reconstruction, seg.diffusivity) == ("minmod", 0.0)
+    assert (diff.reconstruction, diff.diffusivity) == (None, 0.01)
+    assert model.term("diffusion") is diff and model.term(Segregation) is seg and model.term("nonesuch") is None
+    assert limiter(model) == "minmod" and not sharp_fronts(model)
+    assert sharp_fronts(Model.from_scene(pm.Scene(sizes=[0.5, 1.0], C=1.0, D=0.0, limiter="minmod")))
+    assert not sharp_fronts(Model.from_scene(pm.Scene(sizes=[0.5, 1.0], C=1.0, D=0.0, limiter="upwind")))
+    assert limiter(Model.from_scene(pm.Scene(sizes=[0.7], D=0.01))) is None
 
 
 def test_models_are_value_equal_hashable_and_shared():

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._steady import Physics
+from ..model._physics import Physics
 
 QUANTITIES = ("phi", "sbar")
 TIME_MATCH = 1e-12
@@ -105,9 +105,9 @@ def error(reference, result, *, quantity: str = "phi", times=None) -> ErrorNorms
     """
     if quantity not in QUANTITIES:
         raise ValueError(f"quantity: must be one of {', '.join(QUANTITIES)}, got {quantity!r}")
-    if not Physics.of(result.scene).matches(reference.physics):
+    if Physics.of(result.scene).problem != reference.physics.problem:
         raise ValueError("result: it solves a different problem from the reference (sizes, densities, "
-                         "C, D or shear profile differ)")
+                         "C, D, shear profile or extra terms differ)")
     problem = reference.incompatibility(result.scene)
     if problem:
         raise ValueError(f"result: {problem}")

@@ -8,7 +8,10 @@ import math
 
 import numpy as np
 
+from ..errors import SceneError
 from ..model._forcing import SOLUTIONS, Forcing
+from ..model._model import Model
+from ..model._physics import Physics
 
 
 class ManufacturedSolution:
@@ -23,17 +26,12 @@ class ManufacturedSolution:
     steady = False
 
     def __init__(self, scene):
-        from ..model._mixture import size_classes
-        from ._steady import Physics
-
         if scene.manufactured is None:
-            from ..errors import SceneError
-
             raise SceneError("verification.manufactured: the scene names no manufactured solution; "
                              f"choose one of {', '.join(SOLUTIONS)}")
         self.physics = Physics.of(scene)
         self.name = f"manufactured solution {scene.manufactured!r}"
-        self.forcing = Forcing.of(scene, size_classes(scene))
+        self.forcing = Model.from_scene(scene).forcing
 
     def on(self, nz: int) -> Forcing:
         """The forcing of a run on ``nz`` cells."""
@@ -65,6 +63,7 @@ def manufactured(scene) -> ManufacturedSolution:
     Raises
     ------
     SceneError
-        If the scene names none.
+        If the scene names none, or its model has a term that declares no
+        continuous flux (:attr:`~polyseg_mol.model._term.Term.manufactured`).
     """
     return ManufacturedSolution(scene)

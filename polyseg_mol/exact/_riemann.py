@@ -27,7 +27,7 @@ import numpy as np
 
 from ..errors import SceneError
 from ..model._mixture import initial_phi
-from ._steady import Physics
+from ..model._physics import Physics
 
 
 class RiemannSolution:
@@ -172,12 +172,14 @@ def riemann(scene) -> RiemannSolution:
         problems.append("sizes.values must hold two discrete sizes")
     if physics.rho is not None:
         problems.append("physics.density must be equal for both sizes")
-    if scene.shear != "uniform":
-        problems.append('physics.shear must be "uniform"')
-    if scene.D != 0:
+    if not physics.shear.constant:
+        problems.append('physics.shear must be a constant profile ("uniform")')
+    if physics.D != 0:
         problems.append("physics.D must be 0")
-    if scene.C <= 0:
+    if physics.C <= 0:
         problems.append("physics.C must be positive")
+    if physics.terms:
+        problems.append("physics.terms must be empty (the closed form has segregation only)")
     if problems:
         raise SceneError("Riemann solution: " + "; ".join(problems))
     a = initial_phi(scene)[:, 0]

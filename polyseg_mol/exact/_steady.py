@@ -2,7 +2,8 @@
 
 At a steady state with no-flux walls the flux of every class vanishes at
 every height, ``D dphi_j/dz = phi_j v_j`` with ``v_j = C g (s_j / sbar -
-rho_j / rhobar)`` and ``g = gammadot / K`` (:mod:`polyseg_mol.model._shear`).  So
+rho_j / rhobar)`` and ``g = gammadot / K`` (the scene's shear profile,
+:mod:`polyseg_mol.model._shear`).  So
 
     ln phi_j(z) = ln a_j + (C / D) (s_j P(z) - rho_j Q(z)),
     P' = g / sbar,  Q' = g / rhobar  (Q' = g without densities, as in the model),
@@ -14,54 +15,28 @@ running volumes integrated alongside at ``rtol = 1e-13``.  Cell averages are
 differences of the running volumes at the cell faces, exact to the ODE
 tolerance (no quadrature of point values).  With ``D = 0`` the steady state
 is the fully segregated one: pure layers ordered by ``s / rho*`` from the base.
+
+Only segregation and diffusion are accounted for: a scene whose model has a
+term that does not declare :attr:`~polyseg_mol.model._term.Term.steady_closed_form`
+is refused.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import SceneError
-from ..model._mixture import initial_phi, size_classes
+from ..model._grid import Grid
+from ..model._mixture import initial_phi
+from ..model._physics import Physics
+from ..model._terms import build_terms
 
 ODE_RTOL = 1e-13
 ODE_ATOL = 1e-16
 VOLUME_TOL = 1e-11
 NEWTON_STEPS = 30
-
-
-@dataclass(frozen=True)
-class Physics:
-    """What a closed-form reference reads from a scene: sizes, weights, densities, C, D, profile."""
-
-    s: np.ndarray
-    w: np.ndarray
-    rho: np.ndarray | None
-    C: float
-    D: float
-    shear: str
-
-    @classmethod
-    def of(cls, scene) -> Physics:
-        sizes = size_classes(scene)
-        rho = None
-        if scene.density is not None and len(set(scene.density)) > 1:
-            rho = np.asarray(scene.density, dtype=float)
-        return cls(s=np.asarray(sizes.s), w=np.asarray(sizes.w), rho=rho, C=float(scene.C),
-                   D=float(scene.D), shear=scene.shear)
-
-    @property
-    def kappa(self) -> np.ndarray:
-        """``s / rho*``: classes rise where it exceeds the local mean."""
-        return self.s if self.rho is None else self.s / self.rho
-
-    def matches(self, other: Physics) -> bool:
-        same = lambda a, b: (a is None and b is None) or (  # noqa: E731
-            a is not None and b is not None and a.shape == b.shape and np.array_equal(a, b))
-        return (same(self.s, other.s) and same(self.w, other.w) and same(self.rho, other.rho)
-                and (self.C, self.D, self.shear) == (other.C, other.D, other.shear))
 
 
 def class_volumes(scene) -> np.ndarray:
@@ -144,18 +119,24 @@ def steady_state(scene) -> SteadyState:
     """The exact steady state of ``scene``'s problem (its grid does not matter).
 
     Each class keeps the volume of the scene's initial state; the mixture may
-    be bins or discrete sizes, with or without densities, under either shear
+    be bins or discrete sizes, with or without densities, under any shear
     profile.  Solved to about 1e-12 (see :mod:`polyseg_mol.exact._steady`).
 
     Raises
     ------
     SceneError
         If the problem has no unique steady state (two classes with the same
-        ``s / rho*`` and no diffusion).
+        ``s / rho*`` and no diffusion), or the scene's model has a term the
+        closed form does not cover (:attr:`~polyseg_mol.model._term.Term.steady_closed_form`).
     SolverError
         If the shooting does not converge.
     """
-    return SteadyState(Physics.of(scene), class_volumes(scene))
+    physics = Physics.of(scene)
+    uncovered = [t.name for t in build_terms(physics, Grid(scene.nz)) if not t.steady_closed_form]
+    if uncovered:
+        raise SceneError(f"physics.terms: the exact steady state covers segregation and diffusion only; "
+                         f"the scene's model also has {', '.join(map(repr, uncovered))}")
+    return SteadyState(physics, class_volumes(scene))
 
 
 # -- D = 0: segregated layers -------------------------------------------------------
@@ -183,9 +164,7 @@ def _segregated_layers(physics: Physics, volumes):
 # -- D > 0: shooting on the base values -------------------------------------------
 def _potentials(physics: Physics, z, sbar, rbar):
     """``d/dz (P, Q)`` for mean size ``sbar`` and density ``rbar`` at height ``z``, and ``dP'/dsbar``."""
-    depth = math.sqrt(max(1.0 - z, 0.0))
-    g = depth / sbar if physics.shear == "bagnold" else 1.0
-    dg = -g / sbar if physics.shear == "bagnold" else 0.0
+    g, dg = physics.shear.factor_and_slope(z, sbar)
     return g / sbar, g / rbar, g, dg
 
 
@@ -266,7 +245,7 @@ def _layered_guess(physics: Physics, volumes):
     cls = order[layer]
     rho = np.ones(ns) if physics.rho is None else physics.rho
     sbar = physics.s[cls]
-    g = np.sqrt(1.0 - z) / sbar if physics.shear == "bagnold" else np.ones_like(z)
+    g = physics.shear.continuous_factor(z, sbar, np)
     from scipy.integrate import cumulative_trapezoid
 
     P, Q = (cumulative_trapezoid(rate, z, initial=0.0) for rate in (g / sbar, g / rho[cls]))
@@ -343,9 +322,7 @@ def _shoot(physics: Physics, volumes):
     state (the C -> 0 limit).  Classes with no volume are left out.
     """
     present = volumes > 0
-    sub = Physics(s=physics.s[present], w=physics.w[present],
-                  rho=None if physics.rho is None else physics.rho[present], C=physics.C, D=physics.D,
-                  shear=physics.shear)
+    sub = physics.restricted(present)
     v = volumes[present]
     best, residual = None, math.inf
     if sub.s.size == 1:

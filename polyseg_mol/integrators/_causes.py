@@ -18,15 +18,17 @@ UPWIND_HINT = "set numerics.limiter = upwind (first order, nothing switches at t
 
 
 def limiter(model) -> str | None:
-    """The segregation term's limiter, or None without one."""
-    return next((term.limiter for term in model.terms if hasattr(term, "limiter")), None)
+    """The limiter of the first term that declares a :attr:`~polyseg_mol.model._term.Term.reconstruction`
+    other than upwind (else upwind, where one declares it), or None where none reconstructs."""
+    names = [term.reconstruction for term in model.terms if term.reconstruction is not None]
+    return next((name for name in names if name != "upwind"), names[0] if names else None)
 
 
 def sharp_fronts(model) -> bool:
     """No diffusion and a limited reconstruction: fronts stay one cell wide and the reconstruction
     switches branch across them (every limiter but upwind has a kink at r = 0)."""
     name = limiter(model)
-    diffusive = any(getattr(term, "D", 0.0) > 0 for term in model.terms)
+    diffusive = any(term.diffusivity > 0 for term in model.terms)
     return name is not None and name != "upwind" and not diffusive
 
 

@@ -1,16 +1,17 @@
-"""The DAE form of the model: face mean size (and density) as algebraic unknowns.
+"""The DAE form of the model: the face means of its size-coupling terms as algebraic unknowns.
 
-All coupling between sizes goes through the face means used by the
-segregation velocity (``sbar_f``, and ``rhobar_f`` with a density term).
-Carrying them as algebraic unknowns ``sigma_f`` (``tau_f``) makes the
-residual
+A size-coupling term that declares :attr:`~polyseg_mol.model._term.Term.carries_means`
+couples the sizes only through face means ``m_qf = sum_j w_j p_qj a_fj / A_f``
+of per-class properties ``p_q`` (its :meth:`mean_properties`: for segregation
+``s``, and ``rho*`` with a density term, giving ``sbar_f`` and ``rhobar_f``).
+Carrying each mean as an algebraic unknown ``sigma_qf`` makes the residual
 
-    F_phi = phi' - L(phi, sigma, tau)                 (N rows)
-    g_f   = sigma_f A_f(phi) - sum_j w_j s_j a_fj(phi)  (one row per face)
+    F_phi = phi' - L(phi, sigma)                        (N rows)
+    g_qf  = sigma_qf A_f(phi) - sum_j w_j p_qj a_fj(phi)  (one row per face and mean)
 
 where ``L`` with the means given is size-separable, and ``a_fj`` is the
-face value of class ``j`` (``consistent`` flux, ``A_f = sum_j w_j a_fj``) or
-the average of the two cells (``paper`` flux, ``A_f = 1``).  The Jacobian
+face value of class ``j`` (means of the faces, ``A_f = sum_j w_j a_fj``) or
+the average of the two cells (means of the cells, ``A_f = 1``).  The Jacobian
 then has O(N) non-zeros: each ``F_phi`` row reads ``2r + 1`` values of its own
 class and two faces; each ``g`` row reads the ``2r`` cells of its stencil.
 Its values come from ``2r + 1`` coloured JVPs for the classes plus two per
@@ -36,28 +37,41 @@ def dae_form(model) -> DAEForm:
     return model.programs.get("dae", lambda: DAEForm(model))
 
 
+def unsupported(model) -> str | None:
+    """Why ``model`` has no DAE form, or None: it needs a size-coupling term, and every one must carry
+    its face means (:attr:`~polyseg_mol.model._term.Term.carries_means`)."""
+    coupling = [t for t in model.terms if t.couples_sizes]
+    if not coupling:
+        return ("the DAE form carries the face means of the size-coupling terms, and this model has none "
+                "(one size class of one density, or C = 0); use cvode")
+    refused = [t.name for t in coupling if not t.carries_means]
+    if refused:
+        return (f"the DAE form carries the face means of the size-coupling terms, and "
+                f"{', '.join(map(repr, refused))} declares none (Term.carries_means is false); use cvode")
+    return None
+
+
 class DAEForm:
     """Residual, consistent initial values and sparse exact Jacobian of the DAE.
 
-    The face means are those of the model's size-coupling term (segregation);
-    every other term is size-separable and enters ``L`` as it is.
+    The face means are those the model's size-coupling terms declare, in
+    the order of the terms; every other term is size-separable and enters
+    ``L`` as it is.
     """
 
     def __init__(self, model):
         from ..model._jax import jax_modules
 
         self.jax, self.jnp = jax_modules()
-        coupling = [t for t in model.terms if t.couples_sizes]
-        if len(coupling) != 1:
-            raise ValueError("the DAE form needs exactly one size-coupling term (segregation: "
-                             f"C > 0 and several sizes or densities); this model has {len(coupling)}")
+        problem = unsupported(model)
+        if problem:
+            raise ValueError(problem)
         self.model = model
-        self.coupling = coupling[0]
-        self.separable = tuple(t for t in model.terms if not t.couples_sizes)
+        self._set_terms(model)
         self.nz, self.ns = model.nz, model.ns
         self.nf = self.nz - 1
         self.n_phi = model.n_unknowns
-        self.n_means = self.coupling.n_means
+        self.n_means = sum(t.n_means for t in self.coupling)
         self.n = self.n_phi + self.n_means * self.nf
         self.r = model.radius
         self.period = 2 * self.r + 1
@@ -65,52 +79,62 @@ class DAEForm:
         self._build_pattern()
         self._lu_fill = None
 
+    def _set_terms(self, model):
+        self.coupling = tuple(t for t in model.terms if t.couples_sizes)
+        self.separable = tuple(t for t in model.terms if not t.couples_sizes)
+
     # -- the residual --------------------------------------------------------
     def split(self, y, xp):
+        """``(phi, means)``: the state and, per coupling term, the tuple of its face means."""
         phi = xp.reshape(y[: self.n_phi], (self.nz, self.ns))
-        sigma = y[self.n_phi: self.n_phi + self.nf]
-        tau = y[self.n_phi + self.nf:] if self.n_means == 2 else None
-        return phi, sigma, tau
+        means, start = [], self.n_phi
+        for term in self.coupling:
+            means.append(tuple(y[start + q * self.nf: start + (q + 1) * self.nf] for q in range(term.n_means)))
+            start += term.n_means * self.nf
+        return phi, means
 
-    def tendency(self, phi, sigma, tau, xp, phi_f=None):
-        """``L(phi, sigma, tau)``: the RHS with the face means given."""
-        if phi_f is None:
-            phi_f, _, _ = self.coupling.composition(phi, xp)
-        flux = phi_f * self.coupling.velocity(sigma, tau, xp)
+    def compositions(self, phi, xp):
+        """Per coupling term, ``(phi_f, cell_means)`` of :meth:`~Term.split_composition`."""
+        return [term.split_composition(phi, xp) for term in self.coupling]
+
+    def tendency(self, phi, means, xp, faces=None):
+        """``L(phi, means)``: the RHS with the face means given."""
+        if faces is None:
+            faces = [phi_f for phi_f, _ in self.compositions(phi, xp)]
+        fluxes = [term.flux_given_means(phi_f, m, xp) for term, phi_f, m in zip(self.coupling, faces, means,
+                                                                                 strict=True)]
+        flux = sum(fluxes[1:], fluxes[0])
         for term in self.separable:
             flux = flux + term.flux(phi, xp)
         return divergence(flux, self.model.grid.dz, xp)
 
-    def mean_residual(self, phi, sigma, tau, xp):
-        seg = self.coupling
-        phi_f, sbar_c, rhobar_c = seg.composition(phi, xp)
-        w, s = self.model.sizes.w, self.model.sizes.s
+    def mean_residual(self, phi, means, xp, compositions=None):
+        w = self.model.sizes.w
         res = []
-        if seg.flux_kind == "consistent":
-            mass = phi_f @ w
-            ok = mass > TINY_FACE_MASS
-            res.append(xp.where(ok, sigma * mass - phi_f @ (w * s), sigma - sbar_c))
-            if tau is not None:
-                res.append(xp.where(ok, tau * mass - phi_f @ (w * seg.rho), tau - rhobar_c))
-        else:
-            res.append(sigma - sbar_c)
-            if tau is not None:
-                res.append(tau - rhobar_c)
+        for term, (phi_f, cell), given in zip(self.coupling, compositions or self.compositions(phi, xp), means,
+                                              strict=True):
+            if term.means_of_faces:
+                mass = phi_f @ w
+                ok = mass > TINY_FACE_MASS
+                res += [xp.where(ok, m * mass - phi_f @ (w * p), m - c)
+                        for m, p, c in zip(given, term.mean_properties, cell, strict=True)]
+            else:
+                res += [m - c for m, c in zip(given, cell, strict=True)]
         return res
 
     def residual(self, y, yp, xp):
-        phi, sigma, tau = self.split(y, xp)
-        dphi = yp[: self.n_phi] - self.tendency(phi, sigma, tau, xp).reshape(-1)
-        return xp.concatenate([dphi, *self.mean_residual(phi, sigma, tau, xp)])
+        phi, means = self.split(y, xp)
+        compositions = self.compositions(phi, xp)
+        dphi = yp[: self.n_phi] - self.tendency(phi, means, xp, [f for f, _ in compositions]).reshape(-1)
+        return xp.concatenate([dphi, *self.mean_residual(phi, means, xp, compositions)])
 
     def initial_state(self, phi0):
         """``(y0, yp0)`` consistent with ``phi0``: exact face means and ``phi' = L``."""
-        phi_f, sbar_f, rhobar_f = self.coupling.face_state(phi0, np)
-        parts = [phi0.reshape(-1), sbar_f] + ([rhobar_f] if self.n_means == 2 else [])
-        y0 = np.concatenate(parts)
-        tau = rhobar_f if self.n_means == 2 else None
+        states = [term.face_means(phi0, np) for term in self.coupling]
+        means = [m for _, m in states]
+        y0 = np.concatenate([phi0.reshape(-1), *(q for m in means for q in m)])
         yp0 = np.zeros_like(y0)
-        yp0[: self.n_phi] = self.tendency(phi0, sbar_f, tau, np, phi_f).reshape(-1)
+        yp0[: self.n_phi] = self.tendency(phi0, means, np, [f for f, _ in states]).reshape(-1)
         return y0, yp0
 
     # -- compiled pieces -----------------------------------------------------
@@ -133,20 +157,19 @@ class DAEForm:
         """This form on the model bound to the (traced) parameters ``p``."""
         view = copy.copy(self)
         view.model = self.model.bind(p, self.jnp)
-        view.coupling = next(t for t in view.model.terms if t.couples_sizes)
-        view.separable = tuple(t for t in view.model.terms if not t.couples_sizes)
+        view._set_terms(view.model)
         return view
 
     def _shared_functions(self):
-        """Residual, batched JVP of the separable part and face mass, jitted for the model's
+        """Residual, batched JVP of the separable part and face masses, jitted for the model's
         skeleton with the parameters as first argument."""
         jax, jnp = self.jax, self.jnp
 
         def separable(dae, y):
-            phi, sigma, tau = dae.split(y, jnp)
-            phi_f, _, _ = dae.coupling.composition(phi, jnp)
-            return jnp.concatenate([dae.tendency(phi, sigma, tau, jnp, phi_f).reshape(-1),
-                                    phi_f.reshape(-1)])
+            phi, means = dae.split(y, jnp)
+            faces = [phi_f for phi_f, _ in dae.compositions(phi, jnp)]
+            return jnp.concatenate([dae.tendency(phi, means, jnp, faces).reshape(-1),
+                                    *(phi_f.reshape(-1) for phi_f in faces)])
 
         def batched(p, y, V):
             dae = self._bound(p)
@@ -155,9 +178,8 @@ class DAEForm:
 
         def face_mass(p, y):
             dae = self._bound(p)
-            phi, _, _ = dae.split(y, jnp)
-            phi_f, _, _ = dae.coupling.composition(phi, jnp)
-            return phi_f @ dae.model.sizes.w
+            phi, _ = dae.split(y, jnp)
+            return jnp.stack([phi_f @ dae.model.sizes.w for phi_f, _ in dae.compositions(phi, jnp)])
 
         return (jax.jit(lambda p, y, yp: self._bound(p).residual(y, yp, jnp)), jax.jit(batched),
                 jax.jit(face_mass))
@@ -228,18 +250,27 @@ class DAEForm:
 
     def jacobian_data(self, y, cj) -> np.ndarray:
         """``dF/dy + cj dF/dy'`` at ``y`` in the CSC order of :attr:`pattern`."""
-        m, seg = self.model, self.coupling
+        m = self.model
         nz, ns, nf, N, P = self.nz, self.ns, self.nf, self.n_phi, self.period
         comp = np.asarray(self._batched(self.jnp.asarray(y), self._seeds))
-        dL, dA = comp[:N], comp[N:]  # dL/dseed (N, ncol); d phi_f/dseed (nf*ns, ncol)
+        dL = comp[:N]  # dL/dseed (N, ncol); then d phi_f/dseed (nf*ns, ncol) of each coupling term
         means = [y[N + q * nf: N + (q + 1) * nf] for q in range(self.n_means)]
-        w, s = m.sizes.w, m.sizes.s
-        props = [s] + ([seg.rho] if self.n_means == 2 else [])
-        if seg.flux_kind == "consistent":
-            mass = np.asarray(self._face_mass(self.jnp.asarray(y)))
-            ok = mass > TINY_FACE_MASS
-        else:
-            mass, ok = np.ones(nf), np.zeros(nf, dtype=bool)
+        w = m.sizes.w
+        masses = None
+        if any(term.means_of_faces for term in self.coupling):
+            masses = np.asarray(self._face_mass(self.jnp.asarray(y)))
+        props, dAs, oks, mass_of = [], [], [], []  # per mean
+        for i, term in enumerate(self.coupling):
+            if term.means_of_faces:
+                mass = masses[i]
+                ok = mass > TINY_FACE_MASS
+            else:
+                mass, ok = np.ones(nf), np.zeros(nf, dtype=bool)
+            for prop in term.mean_properties:
+                props.append(prop)
+                dAs.append(comp[N + i * nf * ns: N + (i + 1) * nf * ns])
+                oks.append(ok)
+                mass_of.append(mass)
         cell = np.repeat(np.arange(nz), ns)
         face = np.repeat(np.arange(nf), ns)
         fsize = np.tile(np.arange(ns), nf)
@@ -260,9 +291,10 @@ class DAEForm:
                 src = face + d
                 k = np.nonzero((src >= 0) & (src < nz))[0]
                 f, j = face[k], fsize[k]
-                exact = w[j] * (means[q][f] - props[q][j]) * dA[k, src[k] % P]
+                exact = w[j] * (means[q][f] - props[q][j]) * dAs[q][k, src[k] % P]
                 averaged = np.where((d == 0) | (d == 1), -0.5 * w[j] * props[q][j], 0.0)
-                vals.append(np.where(ok[f], exact, averaged))
+                vals.append(np.where(oks[q][f], exact, averaged))
             else:
-                vals.append(np.where(ok, mass, 1.0))
+                q = tag[1]
+                vals.append(np.where(oks[q], mass_of[q], 1.0))
         return np.concatenate(vals)[self._to_csc]

@@ -12,8 +12,12 @@ A solution of the library keeps the partition of unity by construction,
 - ``"breathing"``: ``h = 2 sin(2 t)``, uniform in height: every limiter
   reconstructs it exactly, so a run's error is its time-stepping error alone.
 
-Its continuous flux ``F = phi v - D dphi/dz`` (``v`` the segregation velocity
-of eq. 3.2 under the scene's profile) is differentiated by JAX.  The finite-
+Its continuous flux ``F`` is the sum of the model's terms' declared
+:meth:`~polyseg_mol.model._term.Term.continuous_flux` (``phi v - D dphi/dz``
+for segregation and diffusion, ``v`` the velocity of eq. 3.2 under the
+scene's profile) of ``phi_e`` and its slope, which JAX differentiates.  A
+model with a term that declares no continuous flux has no manufactured
+solution: :meth:`Forcing.of` refuses it.  The finite-
 volume equation of the cell averages is exact for ``phi_e`` when each cell
 gets the source
 
@@ -31,6 +35,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from ..errors import SceneError
 
 GAUSS_POINTS = 8
 
@@ -67,31 +73,53 @@ def softmax_profile(h):
     return phi
 
 
+def solution_averages(name, nz, s, w, t, xp=np):
+    """Exact cell averages over ``nz`` cells of the library solution ``name`` at time ``t``, (nz, ns)."""
+    nodes, weights = np.polynomial.legendre.leggauss(GAUSS_POINTS)
+    dz = 1.0 / nz
+    z = (np.arange(nz)[:, None] + 0.5 * (nodes + 1.0)) * dz
+    s, w = np.asarray(s), np.asarray(w)
+    return xp.tensordot(solution_function(name)(xp.asarray(z), t, s, w, xp), 0.5 * weights, axes=([1], [0]))
+
+
 @dataclass(frozen=True)
 class Forcing:
     """The source and wall fluxes that make a manufactured solution exact on ``nz`` cells.
 
     Value-equal and hashable (a field of :class:`~polyseg_mol.Model`).
+
+    Attributes
+    ----------
+    name : str
+        The library solution (:data:`SOLUTIONS`).
+    nz : int
+    s, w : tuple of float
+        The classes' sizes and weights.
+    terms : tuple of Term
+        The model's terms, whose continuous fluxes the source balances.
     """
 
     name: str
     nz: int
     s: tuple[float, ...]
     w: tuple[float, ...]
-    rho: tuple[float, ...] | None
-    C: float
-    D: float
-    shear: str
-    segregates: bool
+    terms: tuple = ()
 
     @classmethod
-    def of(cls, scene, sizes) -> Forcing:
-        rho = None
-        if scene.density is not None and len(set(scene.density)) > 1:
-            rho = tuple(float(r) for r in scene.density)
-        return cls(name=scene.manufactured, nz=scene.nz, s=tuple(sizes.sizes), w=tuple(sizes.weights), rho=rho,
-                   C=float(scene.C), D=float(scene.D), shear=scene.shear,
-                   segregates=scene.C > 0 and (sizes.ns > 1 or rho is not None))
+    def of(cls, name: str, sizes, nz: int, terms) -> Forcing:
+        """The forcing of solution ``name`` for a model of ``terms`` on ``nz`` cells.
+
+        Raises
+        ------
+        SceneError
+            If a term declares no continuous flux (:attr:`~polyseg_mol.model._term.Term.manufactured`).
+        """
+        for term in terms:
+            if not term.manufactured:
+                raise SceneError(f"verification.manufactured: the term {term.name!r} declares no continuous "
+                                 "flux (Term.manufactured is false), so no source can make a manufactured "
+                                 "solution exact for it; remove the term or the manufactured solution")
+        return cls(name=name, nz=nz, s=tuple(sizes.sizes), w=tuple(sizes.weights), terms=tuple(terms))
 
     @property
     def solution(self):
@@ -99,25 +127,15 @@ class Forcing:
 
     def cell_averages(self, t, xp=np):
         """Exact cell averages of ``phi_e`` at time ``t``, shape (nz, ns)."""
-        nodes, weights = np.polynomial.legendre.leggauss(GAUSS_POINTS)
-        dz = 1.0 / self.nz
-        z = (np.arange(self.nz)[:, None] + 0.5 * (nodes + 1.0)) * dz
-        s, w = np.asarray(self.s), np.asarray(self.w)
-        return xp.tensordot(self.solution(xp.asarray(z), t, s, w, xp), 0.5 * weights, axes=([1], [0]))
+        return solution_averages(self.name, self.nz, self.s, self.w, t, xp)
 
     def continuous_flux(self, z, t, jax, jnp):
-        """``phi v - D dphi/dz`` of ``phi_e`` at heights ``z`` (shape (n,)) and time ``t``, (n, ns)."""
+        """The summed term fluxes of ``phi_e`` at heights ``z`` (shape (n,)) and time ``t``, (n, ns)."""
         s, w = np.asarray(self.s), np.asarray(self.w)
         phi_of_z = lambda zz: self.solution(zz, t, s, w, jnp)  # noqa: E731
         phi, dphi_dz = jax.jvp(phi_of_z, (z,), (jnp.ones_like(z),))
-        flux = -self.D * dphi_dz
-        if self.segregates:
-            sbar = phi @ (w * s)
-            rel = s / sbar[:, None] - (1.0 if self.rho is None else np.asarray(self.rho) / (
-                phi @ (w * np.asarray(self.rho)))[:, None])
-            g = jnp.sqrt(jnp.clip(1.0 - z, 0.0, None)) / sbar if self.shear == "bagnold" else jnp.ones_like(z)
-            flux = flux + self.C * phi * g[:, None] * rel
-        return flux
+        fluxes = [term.continuous_flux(phi, dphi_dz, z, jnp) for term in self.terms]
+        return sum(fluxes[1:], fluxes[0]) if fluxes else jnp.zeros_like(phi)
 
     def source_and_walls(self, t):
         """``(S, F_walls)``: the cell sources (nz, ns) and the fluxes through z = 0 and 1 (2, ns)."""

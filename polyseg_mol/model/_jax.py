@@ -35,8 +35,8 @@ def jax_modules():
 
     Registers jax.numpy's prefix sum for :func:`polyseg_mol.model._operators.prefix_sum`:
     XLA on CPU lowers ``cumsum`` to a windowed reduction, which is slower than
-    a parallel prefix scan on short axes (measured on (2, 199, n) arrays: 90 vs
-    160 us at n = 40 and 375 vs 420 us at 120, but 490 vs 300 us at 160).
+    a parallel prefix scan on short axes and faster on long ones; below
+    :data:`SCAN_BELOW` classes the scan is used.
     """
     import jax
 

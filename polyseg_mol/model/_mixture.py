@@ -42,9 +42,9 @@ def initial_phi(scene) -> np.ndarray:
     grid = Grid(scene.nz)
     classes = size_classes(scene)
     if scene.manufactured is not None:
-        from ._forcing import Forcing
+        from ._forcing import solution_averages
 
-        return Forcing.of(scene, classes).cell_averages(0.0)
+        return solution_averages(scene.manufactured, scene.nz, classes.sizes, classes.weights, 0.0)
     ns = classes.ns
     kind = scene.mixture
     field = {"fractions": "mixture.fractions", "layered": "mixture.layers",

@@ -1,25 +1,28 @@
 """The discrete model a scene requires: grid, size classes and physics terms.
 
-"Model only what a scene requires": a segregation term exists only when the
-classes differ in size or density, a diffusion term only when D > 0, and a
-buoyancy part of the segregation velocity only when the densities differ.
+"Model only what a scene requires": the model asks every registered term
+(:data:`~polyseg_mol.model._term.TERMS`) to build itself from the scene's
+:class:`~polyseg_mol.model._physics.Physics`, so a segregation term exists only
+when the classes differ in size or density, a diffusion term only when D > 0,
+and an extra term only when the scene names it in ``physics.terms``.
 """
 
 from __future__ import annotations
 
 import functools
-import math
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _shear
+from ._forcing import Forcing
 from ._grid import Grid, SizeClasses
-from ._mixture import initial_phi, size_classes
+from ._mixture import initial_phi
 from ._operators import divergence
-from ._terms import Diffusion, Segregation, Term
+from ._physics import Physics
+from ._shear import Bagnold, ShearProfile
+from ._terms import Diffusion, Segregation, Term, build_terms
 
 
 class ProgramCache:
@@ -76,8 +79,8 @@ class Model:
     terms : tuple of Term
         The physics terms; the tendency is the divergence of their summed fluxes.
     shear_prefactor : float
-        ``(tan(theta) - mu_c) sqrt(3/2 cos(theta)) / k``, or 1.
-    shear : {"bagnold", "uniform"}
+        ``(tan(theta) - mu_c) sqrt(3/2 cos(theta)) / k``, or 1 (:attr:`Physics.K`).
+    shear : ShearProfile
         Shear-rate profile (:mod:`polyseg_mol.model._shear`).
     forcing : Forcing or None
         The source and wall fluxes of a manufactured scene
@@ -94,35 +97,30 @@ class Model:
     sizes: SizeClasses
     terms: tuple[Term, ...]
     shear_prefactor: float = 1.0
-    shear: str = "bagnold"
-    forcing: object = None
+    shear: ShearProfile = Bagnold()
+    forcing: Forcing | None = None
     programs: ProgramCache = field(default_factory=ProgramCache, compare=False, repr=False)
 
     @classmethod
     def from_scene(cls, scene) -> Model:
-        """The model of ``scene``; equal scenes give the same (shared) model instance."""
-        sizes = size_classes(scene)
-        grid = Grid(scene.nz)
-        density = None
-        if scene.density is not None and len(set(scene.density)) > 1:
-            density = tuple(float(d) for d in scene.density)
-        terms = []
-        if scene.C > 0 and (sizes.ns > 1 or density is not None):
-            terms.append(Segregation(grid=grid, sizes=sizes, C=float(scene.C), density=density,
-                                     limiter=scene.limiter, flux_kind=scene.flux, shear=scene.shear))
-        if scene.D > 0:
-            terms.append(Diffusion(grid=grid, D=float(scene.D)))
-        prefactor = 1.0
-        if scene.theta is not None:
-            th = math.radians(scene.theta)
-            prefactor = (math.tan(th) - scene.mu_c) * math.sqrt(1.5 * math.cos(th)) / scene.k
-        forcing = None
-        if scene.manufactured is not None:
-            from ._forcing import Forcing
+        """The model of ``scene``; equal scenes give the same (shared) model instance.
 
-            forcing = Forcing.of(scene, sizes)
-        return _shared(cls(grid=grid, sizes=sizes, terms=tuple(terms), shear_prefactor=prefactor,
-                           shear=scene.shear, forcing=forcing))
+        Raises
+        ------
+        SceneError
+            If the scene is manufactured and one of its terms declares no
+            continuous flux (:attr:`Term.manufactured`).
+        """
+        return cls.from_physics(Physics.of(scene), scene.nz, scene.manufactured)
+
+    @classmethod
+    def from_physics(cls, physics: Physics, nz: int, manufactured: str | None = None) -> Model:
+        """The model of ``physics`` on ``nz`` cells, forced to the manufactured solution named, if any."""
+        grid = Grid(nz)
+        terms = build_terms(physics, grid)
+        forcing = None if manufactured is None else Forcing.of(manufactured, physics.sizes, nz, terms)
+        return _shared(cls(grid=grid, sizes=physics.sizes, terms=terms, shear_prefactor=physics.K,
+                           shear=physics.shear, forcing=forcing))
 
     # -- sizes and terms -------------------------------------------------------
     @property
@@ -137,8 +135,10 @@ class Model:
     def n_unknowns(self) -> int:
         return self.nz * self.ns
 
-    def term(self, kind: type[Term]) -> Term | None:
-        """The model's term of class ``kind``, or None."""
+    def term(self, kind: type[Term] | str) -> Term | None:
+        """The model's term of class ``kind`` (or registered under the name ``kind``), or None."""
+        if isinstance(kind, str):
+            return next((t for t in self.terms if t.name == kind), None)
         return next((t for t in self.terms if isinstance(t, kind)), None)
 
     @property
@@ -155,7 +155,7 @@ class Model:
 
     @property
     def density(self) -> np.ndarray | None:
-        """Intrinsic density per class when the densities differ, else None."""
+        """Intrinsic density per class when the densities differ (and the classes segregate), else None."""
         seg = self.segregation
         return None if seg is None else seg.rho
 
@@ -262,16 +262,17 @@ class Model:
         return phi @ self.sizes.w
 
     def shear_rate(self, phi: np.ndarray) -> np.ndarray:
-        """Shear rate at cell centres: ``K sqrt(1 - z) / sbar`` (eq. 2.20) or ``K`` (uniform)."""
-        return self.shear_prefactor * _shear.shear_rate(self.shear, self.grid.centres, self.mean_size(phi))
+        """Shear rate at cell centres: ``K`` times the profile's ``gammadot / K``, e.g. ``sqrt(1 - z) / sbar``
+        (eq. 2.20)."""
+        return self.shear_prefactor * self.shear.shear_rate(self.grid.centres, self.mean_size(phi))
 
     def velocity(self, phi: np.ndarray) -> np.ndarray:
         """Downslope velocity ``u(z) = int_0^z gammadot dz'`` at cell centres.
 
         Integrated exactly for the piecewise-constant ``sbar`` of the cells.
         """
-        return self.shear_prefactor * _shear.downslope_velocity(self.shear, self.grid.faces, self.grid.centres,
-                                                                self.mean_size(phi))
+        return self.shear_prefactor * self.shear.downslope_velocity(self.grid.faces, self.grid.centres,
+                                                                    self.mean_size(phi))
 
     def mass(self, phi: np.ndarray) -> np.ndarray:
         """Volume of each size class, ``w_j dz sum_i phi_ij``, shape (..., ns)."""

@@ -7,7 +7,8 @@ rates, the Jacobian structure takes the largest :attr:`Term.radius` and
 whether any term :attr:`Term.couples_sizes`, the IMEX split puts the
 :attr:`Term.linear` terms on the implicit side, the DAE form carries the face
 means of the size-coupling term as unknowns, and the GMRES preconditioner
-differentiates :meth:`Term.decoupled_flux`.  Adding a term is one subclass.
+differentiates :meth:`Term.decoupled_flux`.  Adding a term is one subclass of
+:class:`~polyseg_mol.model._term.Term` (the contract and the table of terms).
 
 Face flux of the segregation term
 ---------------------------------
@@ -26,7 +27,6 @@ recomputes ``sbar`` and ``rhobar`` from the upwinded face composition itself,
 
 from __future__ import annotations
 
-import abc
 import dataclasses
 import functools
 from dataclasses import dataclass
@@ -36,98 +36,12 @@ import numpy as np
 from ._grid import Grid, SizeClasses
 from ._limiters import get_limiter
 from ._operators import prefix_sum, reconstruct
+from ._shear import Bagnold, ShearProfile
+from ._term import TERMS, Term, build_terms
+
+__all__ = ["TERMS", "TINY_FACE_MASS", "Diffusion", "Segregation", "Term", "build_terms"]
 
 TINY_FACE_MASS = 1e-300
-
-
-class Term(abc.ABC):
-    """One term of eq. 3.2 as a flux through the ``nz - 1`` interior faces.
-
-    Attributes
-    ----------
-    radius : int
-        Cells on each side of a face that its flux reads.
-    couples_sizes : bool
-        Whether the flux of one class depends on the other classes.
-    linear : bool
-        Whether the flux is linear in ``phi`` (the implicit side of an IMEX split).
-    partition_diffusivity : float
-        The diffusivity of the cell sums ``S = sum_j w_j phi_j`` under this
-        term: ``D`` for diffusion, 0 for a flux whose classes sum to zero.
-    """
-
-    radius: int
-    couples_sizes: bool
-    linear: bool
-    partition_diffusivity: float = 0.0
-
-    @abc.abstractmethod
-    def flux_and_rate(self, phi, xp):
-        """The face flux ``(nz - 1, ns)`` and the rate ``1/dt`` it allows an explicit step."""
-
-    def flux(self, phi, xp):
-        """The face flux, shape ``(nz - 1, ns)``."""
-        return self.flux_and_rate(phi, xp)[0]
-
-    @abc.abstractmethod
-    def separated_rate(self) -> float:
-        """The largest rate of :meth:`flux_and_rate` over non-negative states whose face
-        means lie within the classes' sizes and densities (reached as a mixture separates)."""
-
-    def decoupled_flux(self, phi, at, xp):
-        """The flux with the coupling between sizes frozen at the state ``at``.
-
-        Its Jacobian at ``phi = at`` is the size-separable part of the
-        flux's Jacobian.  Terms that do not couple sizes return :meth:`flux`.
-        """
-        return self.flux(phi, xp)
-
-    # -- programs with the parameters as arguments -----------------------------
-    def structure(self) -> tuple:
-        """What a compiled program of this term depends on besides :meth:`parameters`."""
-        return (type(self).__name__,)
-
-    def parameters(self) -> dict:
-        """The term's numbers that compiled programs take as arguments (float64 arrays)."""
-        return {}
-
-    def bind(self, values: dict, sizes, xp) -> Term:
-        """This term with :meth:`parameters` replaced by ``values`` and its classes by ``sizes``.
-
-        ``values`` may be traced JAX arrays (``xp`` is then jax.numpy): the
-        bound term is what a program shared by every model of one
-        :meth:`structure` traces.
-        """
-        return self
-
-
-@dataclass(frozen=True)
-class Diffusion(Term):
-    """Central second-order diffusion ``D d2phi/dz2``: flux ``-D dphi/dz``."""
-
-    grid: Grid
-    D: float
-
-    radius = 1
-    couples_sizes = False
-    linear = True
-
-    @property
-    def partition_diffusivity(self) -> float:
-        return self.D
-
-    def flux_and_rate(self, phi, xp):
-        dz = self.grid.dz
-        return -self.D / dz * (phi[1:] - phi[:-1]), 2.0 * self.D / dz**2
-
-    def separated_rate(self) -> float:
-        return 2.0 * self.D / self.grid.dz**2
-
-    def parameters(self) -> dict:
-        return {"D": np.float64(self.D)}
-
-    def bind(self, values, sizes, xp) -> Diffusion:
-        return dataclasses.replace(self, D=values["D"])
 
 
 @dataclass(frozen=True)
@@ -155,14 +69,31 @@ class Segregation(Term):
     density: tuple[float, ...] | None
     limiter: str
     flux_kind: str
-    shear: str = "bagnold"
+    shear: ShearProfile = Bagnold()
 
+    name = "segregation"
+    slot = False
+    manufactured = True
+    steady_closed_form = True
+    carries_means = True
     couples_sizes = True
     linear = False
+
+    @classmethod
+    def from_physics(cls, physics, grid) -> Segregation | None:
+        """Segregation when ``C > 0`` and the classes differ in size or density."""
+        if not physics.segregates:
+            return None
+        return cls(grid=grid, sizes=physics.sizes, C=physics.C, density=physics.density,
+                   limiter=physics.limiter, flux_kind=physics.flux, shear=physics.shear)
 
     @property
     def radius(self) -> int:
         return 1 if self.limiter == "upwind" else 2
+
+    @property
+    def reconstruction(self) -> str:
+        return self.limiter
 
     @property
     def n_means(self) -> int:
@@ -179,9 +110,9 @@ class Segregation(Term):
         return None if self.density is None else np.asarray(self.density, dtype=float)
 
     @functools.cached_property
-    def depth(self) -> np.ndarray:
-        """``sqrt(1 - z)`` at the nz - 1 interior faces."""
-        return np.sqrt(1.0 - self.grid.faces[1:-1])
+    def depth(self):
+        """The shear profile's table of the nz - 1 interior faces (``sqrt(1 - z)`` for Bagnold's)."""
+        return self.shear.face_table(self.grid.faces[1:-1])
 
     @functools.cached_property
     def _kappa_tables(self):
@@ -195,7 +126,7 @@ class Segregation(Term):
         key = s if rho is None else s / rho
         weights = xp.stack([w * s, w if rho is None else w * rho])[:, order]
         if xp is np:
-            weights = np.ascontiguousarray(weights)  # C order: 7x faster broadcasts
+            weights = np.ascontiguousarray(weights)  # C order: the broadcasts below run along rows
         return (order, key[order], np.argsort(order, kind="stable"),
                 bool(np.all(order == np.arange(self.sizes.ns))), weights)
 
@@ -233,9 +164,7 @@ class Segregation(Term):
             rel = rel - self.rho / rhobar_f[:, None]
         else:
             rel = rel - 1.0
-        if self.shear == "uniform":
-            return self.C * rel
-        return (self.C * self.depth / sbar_f)[:, None] * rel
+        return self.shear.scaled_factor(self.C, self.depth, sbar_f, xp) * rel
 
     def _rising_consistently(self, minus, plus, xp):
         """Which classes rise through each face, consistently with the face mean.
@@ -320,14 +249,92 @@ class Segregation(Term):
         """``C max sqrt(1 - z) / s_min * max|s / sbar - rho / rhobar| / dz``, the means at their
         extremes: a trace of the coarsest grains in a layer of the finest (the lightest in the
         heaviest) moves fastest.  With the ``paper`` flux the means drift with the partition, so
-        runs can exceed it (fig4b: 4187 steps against 2920 predicted)."""
+        runs can exceed it."""
         s = self.sizes.s
         rho = np.ones(1) if self.rho is None else self.rho
         rel = max(s.max() / s.min() - rho.min() / rho.max(), rho.max() / rho.min() - s.min() / s.max())
-        shear = 1.0 if self.shear == "uniform" else float(self.depth.max(initial=0.0)) / s.min()
+        shear = self.shear.largest_factor(self.depth, s.min())
         return self.C * shear * rel / self.grid.dz
 
     def decoupled_flux(self, phi, at, xp):
         _, sbar_f, rhobar_f = self.face_state(at, xp)
         phi_f, _, _ = self.composition(phi, xp)
         return phi_f * self.velocity(sbar_f, rhobar_f, xp)
+
+    # -- the manufactured flux ----------------------------------------------------
+    def continuous_flux(self, phi, dphi_dz, z, xp):
+        s, w, rho = self.sizes.s, self.sizes.w, self.rho
+        sbar = phi @ (w * s)
+        rel = s / sbar[:, None] - (1.0 if rho is None else rho / (phi @ (w * rho))[:, None])
+        g = self.shear.continuous_factor(z, sbar, xp)
+        return self.C * phi * g[:, None] * rel
+
+    # -- the face means the DAE form carries -------------------------------------------
+    @property
+    def mean_properties(self) -> tuple:
+        """Per-class properties whose face means the velocity reads: ``s`` (and ``rho*``)."""
+        return (self.sizes.s,) if self.rho is None else (self.sizes.s, self.rho)
+
+    @property
+    def means_of_faces(self) -> bool:
+        """Whether the means are those of the face composition (``consistent``), not of the cells."""
+        return self.flux_kind == "consistent"
+
+    def split_composition(self, phi, xp):
+        """``(phi_f, cell_means)``: the upwinded face values and the cell-averaged face means."""
+        phi_f, sbar_c, rhobar_c = self.composition(phi, xp)
+        return phi_f, (sbar_c,) if self.rho is None else (sbar_c, rhobar_c)
+
+    def flux_given_means(self, phi_f, means, xp):
+        """The flux of the face values ``phi_f`` with the face means ``means`` given."""
+        return phi_f * self.velocity(means[0], means[1] if len(means) == 2 else None, xp)
+
+    def face_means(self, phi, xp):
+        """``(phi_f, means)``: face values and the means the velocity reads at state ``phi``."""
+        phi_f, sbar_f, rhobar_f = self.face_state(phi, xp)
+        return phi_f, (sbar_f,) if self.rho is None else (sbar_f, rhobar_f)
+
+
+@dataclass(frozen=True)
+class Diffusion(Term):
+    """Central second-order diffusion ``D d2phi/dz2``: flux ``-D dphi/dz``."""
+
+    grid: Grid
+    D: float
+
+    name = "diffusion"
+    slot = False
+    manufactured = True
+    steady_closed_form = True
+    radius = 1
+    couples_sizes = False
+    linear = True
+
+    @classmethod
+    def from_physics(cls, physics, grid) -> Diffusion | None:
+        """Diffusion when ``D > 0``."""
+        return cls(grid=grid, D=physics.D) if physics.diffuses else None
+
+    @property
+    def partition_diffusivity(self) -> float:
+        return self.D
+
+    @property
+    def diffusivity(self) -> float:
+        return self.D
+
+    def continuous_flux(self, phi, dphi_dz, z, xp):
+        return -self.D * dphi_dz
+
+    def flux_and_rate(self, phi, xp):
+        dz = self.grid.dz
+        return -self.D / dz * (phi[1:] - phi[:-1]), 2.0 * self.D / dz**2
+
+    def separated_rate(self) -> float:
+        return 2.0 * self.D / self.grid.dz**2
+
+    def parameters(self) -> dict:
+        return {"D": np.float64(self.D)}
+
+    def bind(self, values, sizes, xp) -> Diffusion:
+        return dataclasses.replace(self, D=values["D"])

@@ -29,6 +29,7 @@ _PATHS: dict[str, tuple[str | None, str]] = {
     "mu_c": ("physics", "mu_c"),
     "k": ("physics", "k"),
     "shear": ("physics", "shear"),
+    "terms": ("physics", "terms"),
     "t_end": ("time", "t_end"),
     "outputs": ("time", "outputs"),
     "limiter": ("numerics", "limiter"),
@@ -103,3 +104,14 @@ def _choice(field, value, allowed):
     if value not in allowed:
         raise _fail(field, f"unknown value {value!r}; choose one of {', '.join(allowed)}")
     return value
+
+
+def _toml_value(field: str, value):
+    """A validated field's value as TOML holds it (lists for tuples, tables for layers and terms)."""
+    if field == "layers":
+        return [lay.to_dict() for lay in value]
+    if field == "phi":
+        return [list(row) for row in value]
+    if field == "terms":
+        return {name: dict(params) for name, params in value}
+    return list(value) if isinstance(value, tuple) else value

@@ -19,7 +19,8 @@ import numpy as np
 from ..errors import SceneError
 from ..model._limiters import LIMITERS
 from ..model._shear import PROFILES
-from ._fields import _BIN_FIELDS, _DOTTED, _PATHS, _choice, _fail, _integer, _mapping, _number, _numbers
+from ._fields import _BIN_FIELDS, _DOTTED, _PATHS, _choice, _fail, _integer, _mapping, _number, _numbers, _toml_value
+from ._terms import _extra_terms
 
 FLUXES = ("consistent", "paper")
 MIXTURES = ("uniform", "fractions", "layered", "array")
@@ -85,10 +86,11 @@ class Scene:
     theta, mu_c, k : float, optional
         Slope angle in degrees, friction coefficient and rheology constant of
         eq. 2.19, used only for the shear rate and velocity; all three or none.
-    shear : {"bagnold", "uniform"}
-        Shear-rate profile (``physics.shear``): ``K sqrt(1 - z) / sbar``
-        (eq. 2.20, default) or a uniform ``K``; it scales the segregation
-        velocity as ``gammadot / K``.
+    shear : str
+        Registered shear-rate profile (``physics.shear``): ``"bagnold"``, ``K sqrt(1 - z) / sbar`` (eq. 2.20,
+        default), or ``"uniform"``, a uniform ``K``; it scales the segregation velocity as ``gammadot / K``.
+    terms : mapping of str to mapping of str to float
+        Extra registered terms with their parameters (``[physics.terms.<name>]``); default none.
     t_end : float
         End of the run, in (0, 1e9].
     outputs : sequence of float, optional
@@ -123,6 +125,7 @@ class Scene:
     mu_c: float | None = None
     k: float | None = None
     shear: str = "bagnold"
+    terms: tuple = ()
     t_end: float = 25.0
     outputs: tuple[float, ...] | None = None
     limiter: str = "superbee"
@@ -163,7 +166,8 @@ class Scene:
             raise _fail("density", f"needs one value per size class ({ns}), got {len(dens)}")
         set_("density", dens)
         self._validate_rheology(set_)
-        set_("shear", _choice("shear", self.shear, PROFILES))
+        set_("shear", _choice("shear", self.shear, tuple(PROFILES)))
+        set_("terms", _extra_terms(self.terms))
         set_("t_end", _number("t_end", self.t_end, positive=True))
         out = _numbers("outputs", self.outputs, nonneg=True)
         if out is not None:
@@ -363,14 +367,9 @@ class Scene:
         out: dict[str, Any] = {}
         for field, (sec, key) in _PATHS.items():
             value = getattr(self, field)
-            if value is None:
+            if value is None or (field == "terms" and not value):
                 continue
-            if field == "layers":
-                value = [lay.to_dict() for lay in value]
-            elif field == "phi":
-                value = [list(row) for row in value]
-            elif isinstance(value, tuple):
-                value = list(value)
+            value = _toml_value(field, value)
             if sec is None:
                 out[key] = value
             else:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...linalg._dae import dae_form
+from ...linalg._dae import dae_form, unsupported
 from .._loop import StepFailure
 from .._options import max_steps, tolerances
 from ._common import SundialsIntegrator, build_quietly
@@ -51,10 +51,7 @@ class IDA(SundialsIntegrator):
 
     @classmethod
     def unsupported(cls, model, settings):
-        if sum(t.couples_sizes for t in model.terms) != 1:
-            return ("the DAE form carries the face means of the segregation term, and this model "
-                    "has none (one size class of one density, or C = 0); use cvode")
-        return None
+        return unsupported(model)
 
     def start(self, y0, t_eval, t_end, steady_tol, run):
         sun = run.imported("sksundae")
