@@ -19,7 +19,9 @@ import pytest
 import polyseg_mol as pm
 from polyseg_mol import exact
 from polyseg_mol.model._grid import Grid, SizeClasses
+from polyseg_mol.model._jax import compiled
 from polyseg_mol.model._limiters import get_limiter
+from polyseg_mol.model._mixture import initial_phi
 from polyseg_mol.model._operators import reconstruct
 from polyseg_mol.model._term import TERMS, Term
 
@@ -155,6 +157,17 @@ def test_the_term_is_registered_and_switched_on_by_the_scene_alone():
     assert '[physics.terms.test-drift]\na = 2.0' in text
     assert pm.Scene.from_dict(__import__("tomllib").loads(text)) == scene
     assert drift_scene(terms={"test-drift": {"a": 1.0}}) != scene
+
+
+def test_models_differing_in_the_term_parameters_share_one_compiled_program():
+    a, b = (pm.Model.from_scene(drift_scene(terms={"test-drift": {"a": value}})) for value in (2.0, -1.0))
+    assert a != b and a.skeleton == b.skeleton
+    fa, fb = compiled(a, "rhs"), compiled(b, "rhs")
+    assert fa.func is fb.func  # one trace, each model on its own a
+    y = initial_phi(drift_scene()).reshape(-1)
+    for model, f in ((a, fa), (b, fb)):
+        np.testing.assert_allclose(np.asarray(f(y)), model.flat_tendency(y), rtol=1e-12, atol=1e-13)
+    assert np.max(np.abs(a.flat_tendency(y) - b.flat_tendency(y))) > 1e-3
 
 
 def test_a_class_defined_again_under_its_name_replaces_itself_and_another_is_refused():

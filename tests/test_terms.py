@@ -11,6 +11,8 @@ from polyseg_mol.linalg._jacobian import half_bandwidth, structure
 from polyseg_mol.model._diagnostics import steady_criterion
 from polyseg_mol.model._jax import compiled, jax_modules
 from polyseg_mol.model._model import Model
+from polyseg_mol.model._physics import Physics
+from polyseg_mol.model._shear import Uniform
 from polyseg_mol.model._terms import TERMS, Diffusion, Segregation
 
 
@@ -42,6 +44,18 @@ def test_the_package_terms_head_the_table_and_declare_what_their_readers_need():
     assert sharp_fronts(Model.from_scene(pm.Scene(sizes=[0.5, 1.0], C=1.0, D=0.0, limiter="minmod")))
     assert not sharp_fronts(Model.from_scene(pm.Scene(sizes=[0.5, 1.0], C=1.0, D=0.0, limiter="upwind")))
     assert limiter(Model.from_scene(pm.Scene(sizes=[0.7], D=0.01))) is None
+
+
+def test_physics_decides_once_and_is_value_equal():
+    equal = Physics.of(pm.Scene(sizes=[0.5, 1.0], density=[2.0, 2.0]))
+    assert equal.density is None and equal.rho is None and equal.segregates and equal.K == 1.0
+    buoyant = Physics.of(pm.Scene(sizes=[0.7], density=[2.0], C=1.0))
+    assert not buoyant.segregates  # one class of one density
+    minmod = Physics.of(pm.Scene(sizes=[0.5, 1.0], density=[2.0, 2.0], limiter="minmod"))
+    assert minmod != equal and minmod.problem == equal.problem and len({equal, minmod}) == 2
+    sloped = Physics.of(pm.Scene(sizes=[0.5, 1.0], theta=27.0, mu_c=0.32, k=0.7, shear="uniform"))
+    assert sloped.shear == Uniform() and sloped.K != 1.0 and sloped.problem != equal.problem
+    assert not Physics.of(pm.Scene(sizes=[0.5, 1.0], C=0.0)).segregates
 
 
 def test_models_are_value_equal_hashable_and_shared():
