@@ -43,7 +43,7 @@ def unsupported(model) -> str | None:
     coupling = [t for t in model.terms if t.couples_sizes]
     if not coupling:
         return ("the DAE form carries the face means of the size-coupling terms, and this model has none "
-                "(one size class of one density, or C = 0); use cvode")
+                "(no segregation term: one size class of one density, or C = 0); use cvode")
     refused = [t.name for t in coupling if not t.carries_means]
     if refused:
         return (f"the DAE form carries the face means of the size-coupling terms, and "
