@@ -4,14 +4,17 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import pickle
 
 import numpy as np
+import pandas as pd
 import pytest
 import xarray as xr
 
 import polyseg_mol as pm
 from polyseg_mol import io
+from polyseg_mol.io import _files
 from polyseg_mol.studies._store import PointStore
 
 SMALL = pm.Scene(name="small", s_min=0.5, s_max=1.0, ns=3, C=0.5, D=0.01, nz=8, t_end=0.5, outputs=[0.0, 0.25, 0.5])
@@ -156,8 +159,6 @@ def test_another_format_is_one_registration(runs, tmp_path, monkeypatch):
 
 
 def test_save_together_writes_all_or_none(tmp_path, monkeypatch):
-    import pandas as pd
-
     table = pd.DataFrame({"a": [1, 2], "b": [0.5, float("nan")]})
     paths = io.save_together([(tmp_path / "t.nc", table, "dataset"), (tmp_path / "t.csv", table, "table")])
     assert paths == [tmp_path / "t.nc", tmp_path / "t.csv"]
@@ -188,3 +189,22 @@ def test_the_point_store_keeps_a_record_exactly(tmp_path):
     for name, value in record["values"].items():
         np.testing.assert_array_equal(back["values"][name], value, err_msg=name)
     assert store.load(4, "another key") is None and store.load(5, "key-4") is None
+
+
+def test_an_interrupt_just_after_the_temporary_file_appears_leaves_no_file(tmp_path, monkeypatch):
+    """The temporary file's name is recorded before the file exists: a Ctrl-C between its creation
+    and the first write (seen when a loaded machine deschedules the writer there) leaves nothing."""
+    real_open = os.open
+
+    def open_then_interrupt(*args, **kwargs):
+        os.close(real_open(*args, **kwargs))
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(_files.os, "open", open_then_interrupt)
+    table = {"a": [1.0, 2.0]}
+
+    with pytest.raises(KeyboardInterrupt):
+        io.save(tmp_path / "t.csv", pd.DataFrame(table), kind="table")
+    with pytest.raises(KeyboardInterrupt), _files.written(tmp_path / "u.nc"):
+        pass
+    assert list(tmp_path.iterdir()) == []

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import contextlib
 import os
+import secrets
 import stat
-import tempfile
 from pathlib import Path
 
 
@@ -19,12 +19,20 @@ def destination(path) -> Path:
     return Path(os.path.realpath(path))
 
 
-def temporary_beside(path, suffix: str = ".tmp") -> str:
-    """A new empty temporary file in the directory of :func:`destination` ``(path)``."""
+def temporary_beside(path, suffix: str = ".tmp", *, into: list) -> str:
+    """A new empty temporary file (mode 0600) in the directory of :func:`destination` ``(path)``.
+
+    Its name is appended to ``into`` before the file exists, so that an
+    interrupt at any moment leaves no file that ``into`` does not name.
+    """
     target = destination(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix, dir=target.parent)
-    os.close(fd)
-    return tmp
+    while True:
+        into.append(str(target.parent / f".{target.name}.{secrets.token_hex(6)}{suffix}"))
+        try:
+            os.close(os.open(into[-1], os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+            return into[-1]
+        except FileExistsError:
+            into.pop()
 
 
 def publish(tmp, path) -> None:
@@ -45,12 +53,14 @@ def publish(tmp, path) -> None:
 def written(path, suffix: str = ".tmp"):
     """Yield a temporary file to write ``path``'s content into; publish it on success, remove it
     on any failure or interruption."""
-    tmp = temporary_beside(path, suffix)
+    temporaries = []
     try:
+        tmp = temporary_beside(path, suffix, into=temporaries)
         yield tmp
         publish(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        for name in temporaries:
+            Path(name).unlink(missing_ok=True)
         raise
 
 
@@ -87,9 +97,13 @@ def check_writable(path, option: str) -> Path:
         raise ValueError(f"{option}: directory {str(parent)!r} does not exist")
     if path.exists() and not os.access(path, os.W_OK):
         raise ValueError(f"{option}: {str(path)!r} exists and is read-only")
+    probe = []
     try:
-        os.unlink(temporary_beside(path, ".probe"))  # where the write's temporary file will go
+        temporary_beside(path, ".probe", into=probe)  # where the write's temporary file will go
     except OSError as exc:
         reason = exc.strerror or str(exc)
         raise ValueError(f"{option}: cannot write to directory {str(destination(path).parent)!r} ({reason})") from None
+    finally:
+        for name in probe:
+            Path(name).unlink(missing_ok=True)
     return path

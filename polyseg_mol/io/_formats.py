@@ -128,8 +128,7 @@ def save_together(outputs, kind: str = "dataset") -> list[Path]:
     temporaries = []
     try:
         for path, data, fmt in plan:
-            temporaries.append(temporary_beside(path))
-            fmt.write(temporaries[-1], data)
+            fmt.write(temporary_beside(path, into=temporaries), data)
         for tmp, (path, _, _) in zip(temporaries, plan, strict=True):
             publish(tmp, path)
     finally:
