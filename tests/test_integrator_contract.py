@@ -53,7 +53,8 @@ def test_registry_is_read_only():
 
 
 def test_a_method_name_registers_once():
-    with pytest.raises(ValueError, match="registered twice"):
+    with pytest.raises(ValueError, match="method 'scipy-bdf' is registered already by "
+                                         "polyseg_mol.integrators._scipy.ScipyBDF"):
         type("Again", (ScipyBDF,), {"name": "scipy-bdf"})
 
 

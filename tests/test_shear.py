@@ -125,7 +125,8 @@ def test_profiles_are_a_registry_of_classes():
     with pytest.raises(ValueError, match=r"physics.shear: unknown shear profile 'linear'; choose one of bagnold, "
                                          r"uniform"):
         shear_profile("linear")
-    with pytest.raises(ValueError, match="shear profile 'uniform' is registered already by Uniform"):
+    with pytest.raises(ValueError, match="shear profile 'uniform' is registered already by "
+                                         "polyseg_mol.model._shear.Uniform"):
         type("Other", (Uniform,), {"name": "uniform"})
 
 

@@ -175,7 +175,7 @@ def test_a_class_defined_again_under_its_name_replaces_itself_and_another_is_ref
     exec(compile("class Drift(Base):\n    name = 'test-drift'\n", __file__, "exec"),
          {"Base": Drift, "__name__": __name__}, namespace)
     assert TERMS["test-drift"] is namespace["Drift"]  # a module imported again: its class replaces itself
-    TERMS["test-drift"] = Drift
+    TERMS.add(Drift)  # the module's own class back (same module and name)
     with pytest.raises(ValueError, match="term 'test-drift' is registered already by .*Drift"):
         type("Other", (Drift,), {"name": "test-drift", "__module__": "elsewhere"})
     assert TERMS["test-drift"] is Drift

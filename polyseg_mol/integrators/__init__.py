@@ -14,9 +14,10 @@ A method is a subclass of :class:`Integrator`, defined anywhere (inside
 this package or not):
 
 1. **Name it.**  ``name`` (the key in :data:`METHODS`; setting it on a class
-   registers the class, once) and ``description`` (one line for ``polyseg
-   methods``).  A base class for a family leaves ``name`` unset and is not
-   registered.
+   registers the class: defining it again in the same module replaces it, a
+   different class under a taken name is refused) and ``description`` (one
+   line for ``polyseg methods``).  A base class for a family leaves ``name``
+   unset and is not registered.
 2. **Declare what it can do**, as class attributes that the loop, the
    failure analysis and callers read (never the name): ``adaptive`` (it
    controls its error; it then declares ``rtol`` and ``atol``), ``newton``

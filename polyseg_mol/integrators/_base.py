@@ -8,18 +8,16 @@ docstring of :mod:`polyseg_mol.integrators` walks through it); defining
 from __future__ import annotations
 
 import abc
-import types
 from typing import ClassVar
 
 import numpy as np
 
+from .._registry import Registry
 from ..model._diagnostics import steady_criterion
 from ._options import Option
 
-_REGISTRY: dict[str, type[Integrator]] = {}
-
-#: Read-only view of the registered methods, name -> integrator class.
-METHODS = types.MappingProxyType(_REGISTRY)
+#: The registered methods, name -> integrator class (read-only; see :mod:`polyseg_mol._registry`).
+METHODS = Registry("method", "method")
 
 
 def get_integrator(method) -> type[Integrator]:
@@ -39,29 +37,24 @@ def get_integrator(method) -> type[Integrator]:
     ValueError
         ``method`` is not registered; the message lists the valid names.
     """
-    try:
-        return METHODS[method]
-    except (KeyError, TypeError):
-        raise ValueError(f"method: unknown method {method!r}; choose one of {', '.join(METHODS)}") from None
+    return METHODS.lookup(method)
 
 
 def unregister(name: str) -> type[Integrator]:
     """Remove the method ``name`` defined outside this package from :data:`METHODS`; return its class.
 
-    Defining a class with a ``name`` registers it, and a second class of the
-    same name is refused.  A method defined in a notebook cell that is run
-    again, or in a test, is removed with this before it is defined anew or
-    when it is done with.  The package's own methods cannot be removed.
+    Defining a class with a ``name`` registers it; defining it again in the
+    same module (a notebook cell run again) replaces it, and a different
+    class of a taken name is refused.  A method defined in a test or a
+    notebook is removed with this when it is done with, so that it no longer
+    appears among the methods.  The package's own methods cannot be removed.
 
     Raises
     ------
     ValueError
         ``name`` is not registered, or is one of the package's own methods.
     """
-    cls = get_integrator(name)
-    if cls.__module__.split(".")[0] == __name__.split(".")[0]:
-        raise ValueError(f"method {name!r} is one of polyseg_mol's own methods and cannot be unregistered")
-    return _REGISTRY.pop(name)
+    return METHODS.remove(name, protected=__name__.split(".")[0])
 
 
 def _undeclared(cls) -> str | None:
@@ -139,12 +132,10 @@ class Integrator(abc.ABC):
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
         if "name" in cls.__dict__:
-            if cls.name in _REGISTRY:
-                raise ValueError(f"method {cls.name!r} is registered twice")
             missing = _undeclared(cls)
             if missing:
                 raise ValueError(f"method {cls.name!r} must declare {missing}")
-            _REGISTRY[cls.name] = cls
+            METHODS.add(cls)
 
     def __init__(self, model, **options):
         declared = {o.name: o for o in self.options}

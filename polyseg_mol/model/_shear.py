@@ -25,8 +25,11 @@ from typing import ClassVar
 
 import numpy as np
 
+from .._registry import Registry
+
 #: name -> profile class, in the order of definition
-PROFILES: dict[str, type[ShearProfile]] = {}
+#: name -> profile class, in the order of definition (read-only)
+PROFILES = Registry("shear profile", "physics.shear")
 
 
 @dataclass(frozen=True)
@@ -51,13 +54,8 @@ class ShearProfile(abc.ABC):
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
-        name = cls.__dict__.get("name")
-        if name is None:
-            return
-        known = PROFILES.get(name)
-        if known is not None and (known.__module__, known.__qualname__) != (cls.__module__, cls.__qualname__):
-            raise ValueError(f"shear profile {name!r} is registered already by {known.__qualname__}")
-        PROFILES[name] = cls
+        if "name" in cls.__dict__:
+            PROFILES.add(cls)
 
     def __str__(self) -> str:
         return self.name
@@ -161,7 +159,4 @@ def shear_profile(name: str) -> ShearProfile:
     ValueError
         If no profile has that name (the message lists those that do).
     """
-    cls = PROFILES.get(name)
-    if cls is None:
-        raise ValueError(f"physics.shear: unknown shear profile {name!r}; choose one of {', '.join(PROFILES)}")
-    return cls()
+    return PROFILES.lookup(name)()

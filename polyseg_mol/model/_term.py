@@ -25,8 +25,10 @@ from __future__ import annotations
 import abc
 from typing import ClassVar
 
+from .._registry import Registry
+
 #: name -> term class, in the order of registration (the order of a model's terms)
-TERMS: dict[str, type[Term]] = {}
+TERMS = Registry("term", "physics.terms")
 
 
 class Term(abc.ABC):
@@ -93,13 +95,8 @@ class Term(abc.ABC):
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
-        name = cls.__dict__.get("name")
-        if name is None:
-            return
-        known = TERMS.get(name)
-        if known is not None and (known.__module__, known.__qualname__) != (cls.__module__, cls.__qualname__):
-            raise ValueError(f"term {name!r} is registered already by {known.__module__}.{known.__qualname__}")
-        TERMS[name] = cls  # a module imported again replaces its own class
+        if "name" in cls.__dict__:
+            TERMS.add(cls)  # a module imported again replaces its own class
 
     @classmethod
     @abc.abstractmethod
