@@ -217,7 +217,10 @@ def run_python_blocks(blocks: list[Block]) -> dict[Block, BlockRun]:
                     if runner.failures:
                         run.doctest_report = "".join(report)
                 else:
-                    exec(compile(block.source, block.name, "exec"), namespace)
+                    # dont_inherit: an example runs as a module of its own would, without this file's
+                    # `from __future__ import annotations` (string annotations make dataclasses look up
+                    # the defining module in sys.modules, which an example namespace is not)
+                    exec(compile(block.source, block.name, "exec", dont_inherit=True), namespace)
             except Exception:
                 run.error = traceback.format_exc()
         run.stdout = out.getvalue()
