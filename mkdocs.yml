@@ -3,6 +3,8 @@ site_description: >-
   Method-of-lines solvers for the polydisperse granular size-segregation model
   of Marks, Rognon & Einav (2012)
 docs_dir: docs
+exclude_docs: |
+  _ext/
 site_dir: site
 strict: true
 
@@ -31,6 +33,8 @@ plugins:
         python:
           paths: [.]
           options:
+            extensions:
+              - docs/_ext/sphinx_roles.py:SphinxRoles
             docstring_style: numpy
             docstring_options:
               ignore_init_summary: true
