@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 
+from ..exact._error import NORMS
 from ._common import add_scene_arguments, figure_file, output_file, scene_from
 
 REFERENCES = ("none", "steady", "riemann", "manufactured")
@@ -41,7 +42,7 @@ def add_parsers(sub) -> None:
     converge.add_argument("--refine", metavar="NAME=V1,V2,...", required=True,
                           help="nz, ns, cfl or rtol and its levels, coarse to fine")
     converge.add_argument("--quantity", default="phi", choices=("phi", "sbar", "segregation_time"))
-    converge.add_argument("--norm", default="l1", choices=("l1", "l2", "max"))
+    converge.add_argument("--norm", default="l1", choices=NORMS)
     converge.add_argument("--reference", default="none", choices=REFERENCES,
                           help="exact reference (polyseg_mol.exact) or none (self-convergence); default none")
     converge.add_argument("--steady-tol", type=float, help="run each level to this steady criterion")
@@ -58,7 +59,7 @@ def add_parsers(sub) -> None:
     compare.add_argument("--repeats", type=int, default=3, help="timing rounds; default 3")
     compare.add_argument("--workers", type=int, default=1,
                          help="worker processes per round; default 1, which keeps the timings free of contention")
-    compare.add_argument("--norm", default="max", choices=("l1", "l2", "max"))
+    compare.add_argument("--norm", default="max", choices=NORMS)
     compare.add_argument("--reference", default="none", choices=REFERENCES,
                          help="exact reference, or none: cvode at rtol 1e-11")
     compare.add_argument("--plot", metavar="FIG.png", help="draw the work-precision diagram")

@@ -62,7 +62,7 @@ class ErrorNorms:
         return float(np.max(self.max_t))
 
     def as_dict(self) -> dict:
-        return {"l1": self.l1, "l2": self.l2, "max": self.max}
+        return {norm: getattr(self, norm) for norm in NORMS}
 
 
 def _compared_times(reference, result, times) -> np.ndarray:
@@ -125,6 +125,22 @@ def error(reference, result, *, quantity: str = "phi", times=None) -> ErrorNorms
         weights = w
     l1, l2, top = field_norms(e, weights, dz)
     return ErrorNorms(t=chosen, l1_t=l1, l2_t=l2, max_t=top, quantity=quantity, reference=reference.name)
+
+
+#: the error norms, in the order :func:`field_norms` returns them
+NORMS = ("l1", "l2", "max")
+
+
+def check_norm(norm: str) -> str:
+    """``norm`` if it names one of :data:`NORMS`; else a ``ValueError`` listing them."""
+    if norm not in NORMS:
+        raise ValueError(f"norm: one of {', '.join(NORMS)}, got {norm!r}")
+    return norm
+
+
+def largest_norm(e, weights, dz, norm: str) -> float:
+    """The largest ``norm`` (one of :data:`NORMS`) of errors ``e`` (..., nz, ns) over their leading axes."""
+    return float(np.max(field_norms(e, weights, dz)[NORMS.index(norm)]))
 
 
 def field_norms(e, weights, dz):

@@ -25,13 +25,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..exact._error import field_norms
+from ..exact._error import check_norm, largest_norm
 from ._protocol import Study
 from ._sweep import sweep
 from ._transfer import coarsen
 
 REFINE = {"nz": "grid.nz", "ns": "sizes.ns", "cfl": "cfl", "rtol": "rtol"}
-NORMS = ("l1", "l2", "max")
 FIELDS = ("phi", "sbar")
 ASYMPTOTIC = 0.15
 
@@ -107,8 +106,7 @@ def convergence(scene, refine, *, method="tvd", quantity="phi", norm="l1", refer
 
     if not isinstance(refine, dict) or len(refine) != 1 or next(iter(refine)) not in REFINE:
         raise ValueError(f"refine: one of {', '.join(f'{{{k!r}: [...]}}' for k in REFINE)}, got {refine!r}")
-    if norm not in NORMS:
-        raise ValueError(f"norm: one of {', '.join(NORMS)}, got {norm!r}")
+    check_norm(norm)
     key, levels = next(iter(refine.items()))
     levels = list(levels)
     if len(levels) < 2:
@@ -142,7 +140,7 @@ def _field_norm(e, weights, dz, norm):
     if e.ndim == 2:  # sbar: (times, nz) -> one class of weight 1
         e = e[..., None]
         weights = np.ones(1)
-    return float(np.max(field_norms(e, weights, dz)[NORMS.index(norm)]))
+    return largest_norm(e, weights, dz, norm)
 
 
 def _as_quantity(phi, quantity, s, w):

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..exact._error import field_norms
+from ..exact._error import check_norm, largest_norm
 from ..integrators import get_integrator
 from ._protocol import Study
 from ._sweep import sweep
@@ -26,7 +26,6 @@ from ._sweep import sweep
 DEFAULT_RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
 DEFAULT_CFLS = (0.8, 0.4, 0.2, 0.1)
 REFERENCE = {"method": "cvode", "rtol": 1e-11, "atol": 1e-14}
-NORMS = ("l1", "l2", "max")
 
 
 @dataclass
@@ -112,8 +111,7 @@ def work_precision(scene, methods, *, settings=None, reference=None, repeats=3, 
     """
     import pandas as pd
 
-    if norm not in NORMS:
-        raise ValueError(f"norm: one of {', '.join(NORMS)}, got {norm!r}")
+    check_norm(norm)
     if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
         raise ValueError(f"repeats: a positive integer, got {repeats!r}")
     chosen = _settings(list(methods), settings)
@@ -137,7 +135,7 @@ def work_precision(scene, methods, *, settings=None, reference=None, repeats=3, 
             if getattr(reference, "steady", False):  # a steady state: the last output only
                 t, phi = t[-1:], phi[-1:]
             e = phi - np.stack([reference_at(ti) for ti in t])
-            error = float(np.max(field_norms(e, np.asarray(_weights(scene)), 1.0 / scene.nz)[NORMS.index(norm)]))
+            error = largest_norm(e, np.asarray(_weights(scene)), 1.0 / scene.nz, norm)
         walls = np.array([float(r.wall_time.values[k]) for r in rounds])
         rows.append({"method": m, "setting": name, "value": value, "status": status, "error": error,
                      "wall_min": float(np.nanmin(walls)) if np.any(np.isfinite(walls)) else math.nan,
