@@ -67,13 +67,29 @@ def test_a_method_name_registers_once():
     ("cvode-gmres", {"krylov_dim": 0}, r"option 'krylov_dim'"),
     ("cvode", {"krylov_dim": 5}, r"option 'krylov_dim' is not understood by method 'cvode'"),
     ("diffrax-tsit5", {"count_evals": 1}, r"option 'count_evals' of method 'diffrax-tsit5': must be True or False"),
-    ("scipy-radau", {"rtol": 2.0}, r"option 'rtol' of method 'scipy-radau': must be a number in \(0, 1\)"),
+    ("scipy-radau", {"rtol": 2.0}, r"option 'rtol' of method 'scipy-radau': must be a number in \[2.22e-13, 1\)"),
 ])
 def test_bad_options_are_value_errors_before_any_work(method, options, pattern, monkeypatch):
     cls = pm.METHODS[method]
     monkeypatch.setattr(cls, "start", lambda *a, **k: pytest.fail("work started"))
     with pytest.raises(ValueError, match=pattern):
         pm.solve(pm.Scene(**SMALL), method, **options)
+
+
+@pytest.mark.parametrize("method", [name for name, cls in pm.METHODS.items() if cls.adaptive])
+def test_every_adaptive_method_refuses_an_rtol_float64_cannot_resolve(method, monkeypatch):
+    """cvode took 603 steps at rtol 1e-20 without a word while scipy-bdf warned and clamped: every
+    adaptive method now refuses it before any work, naming rtol, the value and the smallest one allowed."""
+    from polyseg_mol.integrators._options import FLOAT64_RTOL
+
+    assert FLOAT64_RTOL == pytest.approx(1e3 * np.finfo(float).eps, rel=1e-3)
+    monkeypatch.setattr(pm.METHODS[method], "start", lambda *a, **k: pytest.fail("work started"))
+    with pytest.raises(ValueError, match=rf"^option 'rtol' of method '{method}': rtol = 1e-20 is below what float64 "
+                                         r"can resolve; the smallest meaningful rtol is 2\.22e-13 "):
+        pm.solve(pm.Scene(**SMALL), method, rtol=1e-20)
+    with pytest.raises(ValueError, match=r"rtol = 2\.2e-13 is below"):  # just under the floor the message names
+        pm.solve(pm.Scene(**SMALL), method, rtol=2.2e-13)
+    assert pm.METHODS[method](model_and_initial_state(pm.Scene(**SMALL))[0], rtol=2.22e-13).settings["rtol"] == 2.22e-13
 
 
 @pytest.mark.parametrize("scene", [dict(sizes=[0.7]), dict(sizes=[0.5, 1.0], C=0.0)], ids=["one-class", "C0"])

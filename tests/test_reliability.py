@@ -87,7 +87,6 @@ def test_the_likely_cause_names_the_culprits_the_settings_show():
     diffusive = pm.Scene.builtin("paper-fig2")
     plain = cause("error_test", "cvode", diffusive)
     assert plain.startswith("the local error cannot be brought within tolerance") and ";" not in plain
-    assert "rtol = 1e-15 is near float64's resolution" in cause("error_test", "cvode", diffusive, rtol=1e-15)
     fronts = pm.Scene.builtin("fig4b")  # D = 0
     assert fronts.D == 0 and "without diffusion the fronts stay sharp and the superbee" in cause(
         "convergence", "ida", fronts)

@@ -2,16 +2,13 @@
 
 Each failure kind has a cause that is always true of it; where the run's
 settings point at a specific culprit (sharp fronts under Newton's method: no
-diffusion and a limited reconstruction; a tolerance at float64's
-resolution) the cause names it.
+diffusion and a limited reconstruction) the cause names it.  (A tolerance
+below float64's resolution never gets this far: the ``rtol`` option refuses
+it before any work, :data:`~._options.FLOAT64_RTOL`.)
 """
 
 from __future__ import annotations
 
-import numpy as np
-
-#: rtol below which float64 cannot resolve the error it asks for
-FLOAT64_RTOL = 1e3 * np.finfo(float).eps
 #: what to try where sharp fronts meet a limited reconstruction under Newton's method: of the
 #: limiters, upwind recovers most of the stability set's D = 0 failures (docs/integrators.md)
 UPWIND_HINT = "set numerics.limiter = upwind (first order, nothing switches at the fronts) or add diffusion"
@@ -39,9 +36,6 @@ def uses_newton(stepper) -> bool:
 
 def _culprits(stepper, newton: bool) -> list[str]:
     found = []
-    rtol = stepper.settings.get("rtol")
-    if rtol is not None and rtol < FLOAT64_RTOL:
-        found.append(f"rtol = {rtol:g} is near float64's resolution ({np.finfo(float).eps:.1e} relative)")
     if newton and sharp_fronts(stepper.model):
         found.append(f"without diffusion the fronts stay sharp and the {limiter(stepper.model)} reconstruction "
                      "switches branch across them, so the Newton matrix jumps there")

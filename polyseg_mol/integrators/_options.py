@@ -12,6 +12,14 @@ import math
 import numbers
 from dataclasses import dataclass
 
+import numpy as np
+
+#: the smallest meaningful ``rtol``: about 1000 float64 epsilons (2.2204e-13), rounded to the three digits
+#: the refusal shows, so that the value it names is accepted.  The local error estimate of an adaptive
+#: method is a difference of nearby states and carries round-off of a few hundred epsilons; a tolerance
+#: below that cannot be met, only chased with ever smaller steps (or silently raised, as scipy does)
+FLOAT64_RTOL = float(f"{1e3 * np.finfo(float).eps:.3g}")
+
 
 @dataclass(frozen=True)
 class Option(abc.ABC):
@@ -148,9 +156,44 @@ class Flag(Option):
         return "True or False"
 
 
+@dataclass(frozen=True)
+class RelativeTolerance(Real):
+    """A :class:`Real` in ``[floor, high)``: below ``floor`` float64 cannot resolve the error asked for.
+
+    A value in ``(low, floor)`` is refused with its own message, naming the
+    smallest meaningful value, so that every adaptive method refuses the
+    same tolerances before any work (rather than each back end clamping,
+    warning or grinding in its own way).
+
+    Parameters
+    ----------
+    name, default, doc, low, high, closed_high
+        As for :class:`Real`.
+    floor : float
+        The smallest value allowed (default :data:`FLOAT64_RTOL`).
+    """
+
+    floor: float = FLOAT64_RTOL
+
+    @property
+    def allowed(self) -> str:
+        return f"a number in [{self.floor:g}, {self.high:g}{']' if self.closed_high else ')'}"
+
+    def validate(self, value, method: str):
+        if super().accepts(value) and value < self.floor:
+            raise ValueError(f"option {self.name!r} of method {method!r}: {self.name} = {value:g} is below what "
+                             f"float64 can resolve; the smallest meaningful {self.name} is {self.floor:g} "
+                             "(about 1000 machine epsilons)")
+        return super().validate(value, method)
+
+
 def tolerances(rtol=1e-6, atol=1e-12) -> tuple[Option, Option]:
-    """The ``rtol`` and ``atol`` options of an adaptive method."""
-    return (Real("rtol", rtol, "relative tolerance", low=0.0, high=1.0),
+    """The ``rtol`` and ``atol`` options of an adaptive method.
+
+    ``rtol`` is a :class:`RelativeTolerance`: below :data:`FLOAT64_RTOL`
+    it is refused before any work.
+    """
+    return (RelativeTolerance("rtol", rtol, "relative tolerance", low=0.0, high=1.0),
             Real("atol", atol, "absolute tolerance", low=0.0, high=1.0))
 
 
