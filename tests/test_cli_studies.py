@@ -96,6 +96,26 @@ def test_compare_bad_input(tmp_path, capsys):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("option, message", [
+    (["--method", "cvode"], "--method: not an option of compare; name the methods to compare with --methods"),
+    (["--rtol", "1e-5"], "--rtol: not an option of compare; compare varies rtol: give its values with --rtols"),
+    (["--cfl=0.1"], "--cfl: not an option of compare; compare varies cfl: give its values with --cfls"),
+    (["--atol", "1e-9"], "--atol: not an option of compare"),
+    (["--backend", "numpy"], "unrecognized arguments: --backend numpy"),
+])
+def test_compare_refuses_the_options_of_one_method(option, message, tmp_path, capsys):
+    """compare names its methods and varies their settings: a single method's option would be ignored."""
+    assert main(["compare", "paper-fig2", "--set", "grid.nz=8", "--set", "sizes.ns=3", "--set", "time.t_end=0.1",
+                 "--methods", "tvd", "--cfls", "0.8", "--repeats", "1", "--quiet", *option,
+                 "--out", str(tmp_path / "wp.nc")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("polyseg: error: ") and message in err and err.count("\n") == 1
+    assert list(tmp_path.iterdir()) == []
+    assert main(["compare", "--help"]) == 0
+    shown = capsys.readouterr().out
+    assert "--methods" in shown and not any(o in shown.split() for o in ("--method", "--rtol", "--cfl", "--atol"))
+
+
 def test_stability_command(tmp_path, capsys):
     out = tmp_path / "map.nc"
     assert main(["stability", "--methods", "tvd,cvode", "--scenes", "nz=3;trace 1e-12", "--timeout", "30",

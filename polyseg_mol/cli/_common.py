@@ -21,19 +21,30 @@ __all__ = ["add_scene_arguments", "check_writable", "figure_file", "load_scene",
            "parse_value", "scene_from"]
 
 
-def add_scene_arguments(parser) -> None:
-    """The scene, method, ``--set`` and tolerance options that ``run`` and the study commands share."""
+def add_scene_arguments(parser, *, one_method: bool = True) -> None:
+    """The scene, method, ``--set`` and tolerance options that ``run`` and the study commands share.
+
+    ``one_method=False`` (``compare``, which names its methods and varies
+    their tolerances itself) leaves out ``--method``, ``--rtol``, ``--atol``,
+    ``--cfl`` and ``--backend``: a command offers only options it uses.
+    """
     parser.add_argument("scene", metavar="SCENE", help="built-in scene name or path to a .toml scene file")
-    parser.add_argument("--method", default="tvd", help="integrator (see 'polyseg methods'); default tvd")
     parser.add_argument("--set", dest="overrides", metavar="KEY=VALUE", action="append", default=[],
                         help="override a scene field, value in TOML syntax (repeatable), "
                              "e.g. physics.C=0.5, sizes.values=[0.4,1.0], numerics.limiter=minmod")
+    if one_method:
+        _add_method_arguments(parser)
+    parser.add_argument("--quiet", "-q", action="store_true", help="print nothing but errors")
+
+
+def _add_method_arguments(parser) -> None:
+    """``--method`` and the settings of that one method's run."""
+    parser.add_argument("--method", default="tvd", help="integrator (see 'polyseg methods'); default tvd")
     parser.add_argument("--rtol", type=float, help="relative tolerance (adaptive methods only)")
     parser.add_argument("--atol", type=float, help="absolute tolerance (adaptive methods only)")
     parser.add_argument("--cfl", type=float, help="CFL fraction of the stable step (explicit TVD methods)")
     parser.add_argument("--backend", choices=_integrators.BACKENDS,
                         help="array library of the RHS for cvode, cvode-gmres and scipy-*; default auto")
-    parser.add_argument("--quiet", "-q", action="store_true", help="print nothing but errors")
 
 
 def parse_value(text: str):

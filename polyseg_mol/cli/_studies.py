@@ -10,6 +10,7 @@ all.  Bad input is one line and exit code 2, before anything is written.
 
 from __future__ import annotations
 
+import argparse
 import json
 
 from ..exact._error import NORMS
@@ -52,8 +53,11 @@ def add_parsers(sub) -> None:
     compare = sub.add_parser("compare", help="work-precision of several methods",
                              description="Error against wall time of several methods over their rtol "
                                          "(adaptive) or cfl (explicit) values.")
-    add_scene_arguments(compare)
+    add_scene_arguments(compare, one_method=False)
     compare.add_argument("--methods", required=True, help="comma-separated method names")
+    for option, use in COMPARE_REFUSED.items():
+        # hidden, and matched before argparse would read it as an abbreviation of --methods, --rtols or --cfls
+        compare.add_argument(option, action=_Refused, nargs="?", help=argparse.SUPPRESS, use=use)
     compare.add_argument("--rtols", help="comma-separated rtol values of the adaptive methods")
     compare.add_argument("--cfls", help="comma-separated cfl values of the explicit methods")
     compare.add_argument("--repeats", type=int, default=3, help="timing rounds; default 3")
@@ -75,6 +79,24 @@ def add_parsers(sub) -> None:
     stability.add_argument("--plot", metavar="FIG.png", help="draw the heat map")
     stability.add_argument("--quiet", "-q", action="store_true", help="print nothing but errors")
     _executor_options(stability)
+
+
+#: options of one method's run that ``compare`` refuses, and what to give instead
+COMPARE_REFUSED = {"--method": "name the methods to compare with --methods",
+                   "--rtol": "compare varies rtol: give its values with --rtols",
+                   "--cfl": "compare varies cfl: give its values with --cfls",
+                   "--atol": "compare sets each adaptive point's atol from its rtol"}
+
+
+class _Refused(argparse.Action):
+    """An option a command does not take: one usage error saying what to give instead."""
+
+    def __init__(self, option_strings, dest, use, **kwargs):
+        super().__init__(option_strings, dest, **kwargs)
+        self.use = use
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        parser.error(f"{option_string}: not an option of {parser.prog.split()[-1]}; {self.use}")
 
 
 def _executor_options(parser, default_workers=None):
