@@ -14,6 +14,12 @@ Where it lives, first match wins:
    (also ``0``, ``false``, ``none`` or empty) to turn the cache off;
 3. ``$XDG_CACHE_HOME/polyseg_mol/jax``, else ``~/.cache/polyseg_mol/jax``.
 
+A directory given to :func:`configure` (or ``--cache-dir``) that cannot be
+created or written is a ``ValueError`` at once.  One that comes from the
+environment or the default is a warning, once, when JAX is first set up,
+and the cache is off: the setting outlives the command that meets it, and
+compiling without a cache still gives the same numbers.
+
 The command line: ``polyseg cache info`` and ``polyseg cache clear``, and
 ``polyseg run --cache-dir DIR`` / ``--no-cache``.
 
@@ -25,6 +31,8 @@ from __future__ import annotations
 
 import os
 import sys
+import tempfile
+import warnings
 from dataclasses import dataclass
 
 __all__ = ["CacheInfo", "clear", "configure", "directory", "info"]
@@ -39,6 +47,7 @@ TAG_TEXT = ("Signature: 8a477f597d28d172789f06886806bc55\n"
             "# This directory holds compiled programs of polyseg_mol (JAX's persistent compilation cache).\n")
 
 _configured: list = []  # [path or None] once configure() was called
+_warned: set = set()  # unusable directories already warned about in this process
 
 
 def _default() -> str:
@@ -62,30 +71,69 @@ def configure(path) -> None:
     """Use ``path`` as the cache directory from now on; ``None`` turns the cache off.
 
     Takes effect for programs compiled after the call, in this process only
-    (it overrides ``POLYSEG_CACHE_DIR``).
+    (it overrides ``POLYSEG_CACHE_DIR``).  The directory is created (with
+    its ``CACHEDIR.TAG``) and checked to take new files at once, so that a
+    cache that cannot work is an error here rather than no cache later.
+
+    Raises
+    ------
+    ValueError
+        If ``path`` is neither a directory name nor None, or the directory
+        cannot be created or written (the message names it and the reason).
     """
     if path is not None and not isinstance(path, (str, os.PathLike)):
         raise ValueError(f"path: must be a directory name or None, got {path!r}")
-    _configured[:] = [None if path is None else os.path.abspath(os.fspath(path))]
+    path = None if path is None else os.path.abspath(os.fspath(path))
+    if path is not None:
+        reason = _unusable(path)
+        if reason:
+            raise ValueError(f"cache directory {path!r} cannot be used: {reason}")
+    _configured[:] = [path]
     if "jax" in sys.modules:  # already set up by _jax.jax_modules: apply now
         apply()
 
 
+def _unusable(path: str) -> str | None:
+    """Why ``path`` cannot hold the cache (it is created and tagged first), or None when it can."""
+    if os.path.exists(path) and not os.path.isdir(path):
+        return "it exists and is not a directory"
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError as exc:
+        return f"cannot create it ({exc.strerror or exc})"
+    try:
+        tag = os.path.join(path, TAG_NAME)
+        if not os.path.exists(tag):
+            with open(tag, "w") as fh:
+                fh.write(TAG_TEXT)
+        with tempfile.TemporaryFile(dir=path):  # an existing tag says nothing of writing now
+            pass
+    except OSError as exc:
+        return f"cannot write in it ({exc.strerror or exc})"
+    return None
+
+
 def apply() -> None:
-    """Point JAX's persistent compilation cache at :func:`directory` (called once JAX is imported)."""
+    """Point JAX's persistent compilation cache at :func:`directory` (called once JAX is imported).
+
+    A directory from ``POLYSEG_CACHE_DIR`` or the default that cannot be
+    created or written turns the cache off with one warning naming it and
+    the reason: compiling still works, and a setting of the environment
+    should not stop every run of every program that imports the package.
+    """
     import jax
     from jax.experimental.compilation_cache import compilation_cache
 
     path = directory()
     if path is not None:
-        try:
-            os.makedirs(path, exist_ok=True)
-            tag = os.path.join(path, TAG_NAME)
-            if not os.path.exists(tag):
-                with open(tag, "w") as fh:
-                    fh.write(TAG_TEXT)
-        except OSError:
-            path = None  # an unwritable cache is no cache; compiling still works
+        reason = _unusable(path)
+        if reason:
+            if path not in _warned:
+                _warned.add(path)
+                source = "configured" if _configured else ENV if ENV in os.environ else "the default"
+                warnings.warn(f"cache directory {path!r} ({source}) cannot be used: {reason}; compiled programs "
+                              f"are not cached (set {ENV} to a writable directory, or to 'off')", stacklevel=2)
+            path = None
     compilation_cache.reset_cache()
     jax.config.update("jax_enable_compilation_cache", path is not None)
     jax.config.update("jax_compilation_cache_dir", path)

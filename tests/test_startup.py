@@ -84,3 +84,41 @@ def test_a_second_process_loads_the_compiled_programs(tmp_path):
     assert first["cache_misses"] >= 1 and first["cache_hits"] == 0
     assert second == {"cache_hits": first["cache_misses"], "cache_misses": 0}
     assert (tmp_path / cache.TAG_NAME).read_text().startswith("Signature: 8a477f597d28d172789f06886806bc55")
+
+
+def test_an_unusable_cache_directory_is_refused_before_any_work(monkeypatch, tmp_path, capsys):
+    monkeypatch.setattr(cache, "_configured", [])
+    (tmp_path / "plain-file").write_text("")
+    bad = tmp_path / "plain-file" / "programs"
+    with pytest.raises(ValueError, match=rf"cache directory '{bad}' cannot be used: cannot create it \(Not a direc"):
+        cache.configure(bad)
+    assert cache._configured == []  # nothing changed
+    with pytest.raises(ValueError, match="it exists and is not a directory"):
+        cache.configure(tmp_path / "plain-file")
+    out = tmp_path / "r.nc"
+    assert main(["run", "paper-fig2", "--set", "grid.nz=8", "--set", "time.t_end=0.1", "--cache-dir", str(bad),
+                 "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"polyseg: error: --cache-dir: cache directory '{bad}' cannot be used: cannot create it " \
+                  "(Not a directory)\n"
+    assert not out.exists() and cache._configured == []
+
+
+def test_an_unusable_cache_directory_from_the_environment_is_one_warning(monkeypatch, tmp_path):
+    jax = pytest.importorskip("jax")
+    (tmp_path / "plain-file").write_text("")
+    bad = tmp_path / "plain-file" / "programs"
+    monkeypatch.setattr(cache, "_configured", [])
+    monkeypatch.setattr(cache, "_warned", set())
+    monkeypatch.setenv(cache.ENV, str(bad))
+    try:
+        with pytest.warns(UserWarning) as caught:
+            cache.apply()
+            cache.apply()
+        assert [str(w.message) for w in caught] == [
+            f"cache directory '{bad}' (POLYSEG_CACHE_DIR) cannot be used: cannot create it (Not a directory); "
+            "compiled programs are not cached (set POLYSEG_CACHE_DIR to a writable directory, or to 'off')"]
+        assert jax.config.jax_enable_compilation_cache is False
+    finally:
+        monkeypatch.undo()
+        cache.apply()  # JAX back on the session's cache

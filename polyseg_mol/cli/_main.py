@@ -143,7 +143,10 @@ def _cmd_run(args) -> int:
     if args.no_cache or args.cache_dir:
         from .. import cache
 
-        cache.configure(None if args.no_cache else args.cache_dir)
+        try:
+            cache.configure(None if args.no_cache else args.cache_dir)
+        except ValueError as exc:  # an unusable directory: refused before any work
+            raise ValueError(f"--cache-dir: {exc}") from None
     out = output_file(args.out, "--out") if args.out else None
     fig = figure_file(args.plot, "--plot") if args.plot else None
     if out is not None and fig is not None and out.resolve() == fig.resolve():
