@@ -34,8 +34,12 @@ def _output_times(scene, t_eval) -> np.ndarray:
         t = np.asarray(t_eval, dtype=float)
     except (TypeError, ValueError):
         raise SceneError(f"t_eval: must be a sequence of times, got {t_eval!r}") from None
-    if t.ndim != 1 or t.size == 0 or not np.all(np.isfinite(t)):
+    if t.ndim != 1 or t.size == 0:
         raise SceneError(f"t_eval: must be a non-empty 1-D sequence of finite times, got shape {t.shape}")
+    if not np.all(np.isfinite(t)):
+        bad = t[~np.isfinite(t)]
+        raise SceneError(f"t_eval: times must be finite numbers, got {float(bad[0])!r} at index "
+                         f"{int(np.flatnonzero(~np.isfinite(t))[0])}")
     if np.any(np.diff(t) <= 0) or t[0] < 0 or t[-1] > scene.t_end:
         raise SceneError(f"t_eval: times must increase within [0, t_end = {scene.t_end}]")
     return t

@@ -44,6 +44,49 @@ _BIN_FIELDS = ("s_min", "s_max", "ns")
 #: paper's runs end at t ~ 25; beyond, step counts t_end / dt overflow)
 MAXIMA = {"nz": 10**7, "t_end": 1e9}
 
+#: most unknowns ``nz * ns`` a scene may have: a fixed cap, not a share of this machine's memory, so
+#: that a scene valid here is valid on every machine (a sweep worker, CI).  One state of 10^7 float64
+#: values takes 80 MB; a run holds many (its outputs, the integrator's stages and Jacobian).
+MAX_UNKNOWNS = 10**7
+
+
+class UnknownFieldError(SceneError, TypeError):
+    """A scene was given a keyword that is not one of its fields; the message lists the valid ones.
+
+    Both a :class:`~polyseg_mol.SceneError` and, as the dataclass constructor's own error was, a
+    ``TypeError``.
+    """
+
+
+def _check_keywords(args, kwargs) -> None:
+    """Refuse positional arguments and unknown keywords of ``Scene(...)``, listing the fields."""
+    valid = ", ".join(_PATHS)
+    if args:
+        raise UnknownFieldError(f"Scene takes keyword arguments only, got {len(args)} positional; "
+                                f"valid fields are {valid}")
+    unknown = sorted(set(kwargs) - set(_PATHS))
+    if unknown:
+        name = unknown[0]
+        field = {key: f for f, (_, key) in _PATHS.items()}.get(name)
+        hint = f" ({_dotted(field)} is the field {field})" if field else ""
+        raise UnknownFieldError(f"{name}: unknown scene field{hint}; valid fields are {valid}")
+
+
+def _check_size(nz: int, ns: int, discrete: bool) -> None:
+    """Refuse a grid of more than :data:`MAX_UNKNOWNS` unknowns before anything is allocated."""
+    unknowns = nz * ns
+    if unknowns > MAX_UNKNOWNS:
+        prefix, what = ("grid.nz x len(sizes.values)", f"{ns} sizes.values") if discrete else \
+            ("grid.nz x sizes.ns", f"sizes.ns = {ns}")
+        size, unit = float(unknowns * 8), "B"
+        for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB"):
+            if size < 1024 or unit == "EiB":
+                break
+            size /= 1024
+        raise SceneError(f"{prefix}: grid.nz = {nz} cells times {what} is {unknowns:.3g} unknowns; "
+                         f"one state of phi would need {size:.3g} {unit} (float64); at most {MAX_UNKNOWNS:.0e} "
+                         "unknowns are allowed: lower grid.nz or sizes.ns")
+
 
 def _dotted(field: str) -> str:
     sec, key = _PATHS[field]

@@ -19,34 +19,25 @@ import numpy as np
 from ..errors import SceneError
 from ..model._limiters import LIMITERS
 from ..model._shear import PROFILES
-from ._fields import _BIN_FIELDS, _DOTTED, _PATHS, _choice, _fail, _integer, _mapping, _number, _numbers, _toml_value
+from ._composition import MIXTURES, Layer, composition, replace_changes
+from ._fields import (
+    _BIN_FIELDS,
+    _DOTTED,
+    _PATHS,
+    _check_keywords,
+    _check_size,
+    _choice,
+    _fail,
+    _integer,
+    _mapping,
+    _number,
+    _numbers,
+    _toml_value,
+)
 from ._terms import _extra_terms
+from ._toml import read_toml
 
 FLUXES = ("consistent", "paper")
-MIXTURES = ("uniform", "fractions", "layered", "array")
-
-@dataclass(frozen=True)
-class Layer:
-    """One horizontal layer of a layered initial mixture.
-
-    Cells whose centre lies below ``top`` (and above the previous layer's
-    ``top``) get this layer's composition: either volume ``fractions`` per
-    size class, or ``s_range = (a, b)``, uniform by volume over the classes
-    with ``a <= s_j <= b``.
-    """
-
-    top: float
-    fractions: tuple[float, ...] | None = None
-    s_range: tuple[float, float] | None = None
-
-    def to_dict(self) -> dict:
-        out: dict[str, Any] = {"top": self.top}
-        if self.fractions is not None:
-            out["fractions"] = list(self.fractions)
-        if self.s_range is not None:
-            out["s_range"] = list(self.s_range)
-        return out
-
 
 @dataclass(frozen=True, kw_only=True)
 class Scene:
@@ -57,17 +48,20 @@ class Scene:
     name, description : str
         Labels carried into results and files.
     nz : int
-        Number of finite-volume cells in ``z`` (``grid.nz``, 3 ... 10^7).
+        Number of finite-volume cells in ``z`` (``grid.nz``, 3 ... 10^7); the unknowns ``nz * ns`` are at
+        most 10^7 too, a fixed cap checked before anything is allocated.
     s_min, s_max, ns : float, float, int
         Continuous grainsize bins: ``ns`` equal bins on ``[s_min, s_max]``
         (``sizes.*``).  Give these *or* ``sizes``.
     sizes : sequence of float
         Discrete grainsizes, strictly increasing in (0, 1] (``sizes.values``):
         a bimixture (paper eq. 4.3) or multicomponent mixture (eq. 4.5).
-    mixture : {"uniform", "fractions", "layered", "array"}
+    mixture : {"uniform", "fractions", "layered", "array"}, optional
         Initial condition (``mixture.kind``): uniform by volume over the size
         classes; the same volume ``fractions`` in every cell; horizontal
-        ``layers``; or a user array ``phi`` of shape ``(nz, ns)``.
+        ``layers``; or a user array ``phi`` of shape ``(nz, ns)``.  Not given,
+        it is the kind that reads the one composition field given, else
+        uniform; a composition field the kind does not read is refused.
     fractions : sequence of float
         Volume fraction of each size class (sums to 1).
     layers : sequence of Layer or dict
@@ -113,7 +107,7 @@ class Scene:
     s_max: float | None = None
     ns: int | None = None
     sizes: tuple[float, ...] | None = None
-    mixture: str = "uniform"
+    mixture: str | None = None
     fractions: tuple[float, ...] | None = None
     layers: tuple[Layer, ...] | None = None
     phi: tuple[tuple[float, ...], ...] | None = None
@@ -132,6 +126,10 @@ class Scene:
     flux: str = "consistent"
     manufactured: str | None = None
 
+    def __new__(cls, *args, **kwargs):
+        _check_keywords(args, kwargs)  # the constructor's own TypeError would not list the fields
+        return super().__new__(cls)
+
     def __post_init__(self):
         set_ = lambda f, v: object.__setattr__(self, f, v)  # noqa: E731
         for f in ("name", "description"):
@@ -140,25 +138,13 @@ class Scene:
         set_("nz", _integer("nz", self.nz, 3))
         self._validate_sizes(set_)
         ns = self.n_sizes
-        set_("mixture", _choice("mixture", self.mixture, MIXTURES))
+        _check_size(self.nz, ns, self.sizes is not None)
+        if self.mixture is not None:
+            _choice("mixture", self.mixture, MIXTURES)
         if not isinstance(self.normalise, bool):
             raise _fail("normalise", f"must be true or false, got {self.normalise!r}")
-        fr = _numbers("fractions", self.fractions, nonneg=True)
-        if fr is not None and len(fr) != ns:
-            raise _fail("fractions", f"needs one value per size class ({ns}), got {len(fr)}")
-        set_("fractions", fr)
-        set_("layers", self._validate_layers(ns))
-        if self.phi is not None:
-            try:
-                arr = np.asarray(self.phi, dtype=float)
-            except (TypeError, ValueError):
-                raise _fail("phi", "must be a numeric array of shape (nz, ns)") from None
-            if arr.shape != (self.nz, ns):
-                raise _fail("phi", f"must have shape (nz, ns) = ({self.nz}, {ns}), got {arr.shape}")
-            set_("phi", tuple(map(tuple, arr.tolist())))
-        needs = {"fractions": "fractions", "layered": "layers", "array": "phi"}
-        if self.mixture in needs and getattr(self, needs[self.mixture]) is None:
-            raise _fail(needs[self.mixture], f"is required when mixture.kind = {self.mixture!r}")
+        for field, value in composition(self, self.nz, ns).items():
+            set_(field, value)
         set_("C", _number("C", self.C, nonneg=True))
         set_("D", _number("D", self.D, nonneg=True))
         dens = _numbers("density", self.density, positive=True)
@@ -185,7 +171,7 @@ class Scene:
 
             set_("manufactured", _choice("manufactured", self.manufactured, tuple(SOLUTIONS)))
             if self.mixture != "uniform":
-                raise _fail("mixture", "a manufactured scene starts from its solution; leave mixture.kind unset")
+                raise _fail("mixture", "a manufactured scene starts from its solution; leave the [mixture] table unset")
         # Build the initial condition once so that a bad mixture fails here.
         from ..model._mixture import initial_phi
 
@@ -215,37 +201,6 @@ class Scene:
         set_("s_min", s_min)
         set_("s_max", s_max)
         set_("ns", _integer("ns", self.ns, 1))
-
-    def _validate_layers(self, ns):
-        if self.layers is None:
-            return None
-        if isinstance(self.layers, (str, bytes, Mapping)) or not hasattr(self.layers, "__iter__"):
-            raise _fail("layers", "must be a list of tables with 'top' and 'fractions' or 's_range'")
-        layers = []
-        for item in self.layers:
-            if isinstance(item, Layer):
-                item = item.to_dict()
-            if not isinstance(item, Mapping):
-                raise _fail("layers", f"each layer must be a table, got {item!r}")
-            extra = set(item) - {"top", "fractions", "s_range"}
-            if extra:
-                raise _fail("layers", f"unknown layer key(s) {sorted(extra)}; allowed: top, fractions, s_range")
-            top = _number("layers", item.get("top"), positive=True)
-            fr = _numbers("layers", item.get("fractions"), nonneg=True)
-            sr = _numbers("layers", item.get("s_range"))
-            if (fr is None) == (sr is None):
-                raise _fail("layers", "each layer needs exactly one of 'fractions' or 's_range'")
-            if fr is not None and len(fr) != ns:
-                raise _fail("layers", f"layer fractions need one value per size class ({ns}), got {len(fr)}")
-            if sr is not None and (len(sr) != 2 or sr[1] < sr[0]):
-                raise _fail("layers", f"s_range must be [low, high] with low <= high, got {list(sr)}")
-            layers.append(Layer(top=top, fractions=fr, s_range=sr))
-        if not layers:
-            raise _fail("layers", "must hold at least one layer")
-        tops = [lay.top for lay in layers]
-        if any(b <= a for a, b in zip(tops, tops[1:], strict=False)) or tops[-1] != 1.0:
-            raise _fail("layers", f"layer tops must increase from the base and end at 1, got {tops}")
-        return tuple(layers)
 
     def _validate_rheology(self, set_):
         given = [f for f in ("theta", "mu_c", "k") if getattr(self, f) is not None]
@@ -284,7 +239,9 @@ class Scene:
         """Return a copy with fields changed (and validated).
 
         Giving ``sizes`` clears ``s_min``, ``s_max`` and ``ns`` and vice versa,
-        so a sweep can switch between bins and discrete sizes.  A ``t_end``
+        so a sweep can switch between bins and discrete sizes; likewise giving one of ``fractions``,
+        ``layers`` or ``phi`` without ``mixture`` sets the kind that reads it, and giving ``mixture``
+        clears the composition fields it does not read.  A ``t_end``
         below some output times (``outputs`` not given) drops them and ends the outputs at ``t_end``.
         """
         unknown = set(changes) - set(_PATHS)
@@ -297,6 +254,7 @@ class Scene:
             changes = {"sizes": None, **changes}
             for f in _BIN_FIELDS:
                 changes.setdefault(f, getattr(self, f))
+        changes = replace_changes(changes)
         t_end = changes.get("t_end")
         if isinstance(t_end, (int, float)) and "outputs" not in changes and self.outputs is not None:
             if self.outputs[-1] > t_end:
@@ -326,8 +284,9 @@ class Scene:
                 kwargs[lookup[(None, sec)]] = body
                 continue
             if not isinstance(body, Mapping):
-                raise SceneError(f"{sec}: unknown top-level key or not a table; sections are "
-                                 "grid, sizes, mixture, physics, time, numerics, verification")
+                known = sec in {s for s, _ in lookup if s is not None}
+                raise SceneError(f"{sec}: must be a table" if known else f"{sec}: unknown top-level key or not a "
+                                 "table; sections are grid, sizes, mixture, physics, time, numerics, verification")
             for key, value in body.items():
                 field = lookup.get((sec, key))
                 if field is None:
@@ -337,19 +296,8 @@ class Scene:
 
     @classmethod
     def from_toml(cls, path) -> Scene:
-        """Read a scene from a TOML file (schema in ``docs/scenes.md``)."""
-        import tomllib
-        from pathlib import Path
-
-        path = Path(path)
-        try:
-            with path.open("rb") as fh:
-                data = tomllib.load(fh)
-        except OSError as exc:
-            reason = "does not exist" if isinstance(exc, FileNotFoundError) else f"cannot be read ({exc.strerror})"
-            raise SceneError(f"scene file {str(path)!r} {reason}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise SceneError(f"scene file {str(path)!r} is not valid TOML: {exc}") from None
+        """Read a scene from a UTF-8 TOML file (schema in ``docs/scenes.md``); a leading byte-order mark is skipped."""
+        data = read_toml(path)
         return cls.from_dict(data)
 
     @classmethod
