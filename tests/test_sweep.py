@@ -120,6 +120,22 @@ def test_resume_recomputes_only_missing_points(in_process, tmp_path):
     assert other.attrs["loaded"] == 0
 
 
+def test_a_new_sweep_leaves_no_point_of_an_earlier_one_in_its_store(tmp_path):
+    store = tmp_path / "points"
+    scene = BI.replace(nz=6, t_end=0.2)
+    pm.sweep(scene, {"physics.C": [0.5, 1.0, 1.5]}, outputs=["t_final"], workers=0, store=store)
+    (store / ".point-00001.nc.0123456789ab.tmp").write_text("")  # what a write killed midway leaves
+    (store / "notes.txt").write_text("mine")
+    smaller = pm.sweep(scene, {"physics.C": [2.0, 2.5]}, outputs=["t_final"], workers=0, store=store)
+    assert smaller.attrs["computed"] == 2
+    assert sorted(p.name for p in store.iterdir()) == ["notes.txt", "point-00000.nc", "point-00001.nc"]
+    # resumed: the points it can reuse are loaded, those beyond its own are removed
+    pm.sweep(scene, {"physics.C": [2.0, 2.5, 3.0]}, outputs=["t_final"], workers=0, store=store)
+    resumed = pm.sweep(scene, {"physics.C": [2.0, 2.5]}, outputs=["t_final"], workers=0, store=store, resume=True)
+    assert (resumed.attrs["computed"], resumed.attrs["loaded"]) == (0, 2)
+    assert sorted(p.name for p in store.iterdir()) == ["notes.txt", "point-00000.nc", "point-00001.nc"]
+
+
 def test_killed_sweep_resumes_without_recomputing(tmp_path):
     script = tmp_path / "run.py"
     script.write_text(textwrap.dedent(f"""

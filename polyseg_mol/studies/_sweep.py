@@ -49,9 +49,13 @@ def sweep(scene, vary, *, method="tvd", outputs=None, zip=False, workers=None, s
     timeout : float, optional
         Seconds a point may run (worker processes or dask only).
     store : path, optional
-        Directory where each finished point is written at once.
+        Directory where each finished point is written at once.  Without
+        ``resume``, the points an earlier sweep stored there are removed
+        first.
     resume : bool
-        Load the points already in ``store`` instead of recomputing them.
+        Load the points already in ``store`` instead of recomputing them
+        (those whose work matches; stored points beyond this sweep's are
+        removed).
     progress : bool or str
         A progress bar over points on stderr (tqdm; drawn on a terminal
         only); a string labels it.
@@ -87,6 +91,8 @@ def sweep(scene, vary, *, method="tvd", outputs=None, zip=False, workers=None, s
         raise ValueError("resume: needs the store directory the earlier run wrote")
     run = make_executor(workers, scheduler, timeout, fresh)
     saved = PointStore(store) if store is not None else None
+    if saved is not None:  # no point of an earlier sweep outlives this one (resumed: those beyond its points)
+        saved.discard(keep=len(points) if resume else 0)
     records = [None] * len(points)
     if saved is not None and resume:
         for k, point in enumerate(points):
