@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import re
 
 import numpy as np
@@ -136,3 +137,4 @@ def test_unknown_keyword_lists_the_fields():
         assert "valid fields are name, description, nz" in str(info.value) and "manufactured" in str(info.value)
     with pytest.raises(SceneError, match=r"^values: unknown scene field \(sizes.values is the field sizes\)"):
         Scene(values=(0.5, 1.0))
+    assert list(inspect.signature(Scene).parameters)[:3] == ["name", "description", "nz"]  # help() still shows them

@@ -72,6 +72,25 @@ def _check_keywords(args, kwargs) -> None:
         raise UnknownFieldError(f"{name}: unknown scene field{hint}; valid fields are {valid}")
 
 
+def keywords_listed(cls):
+    """Class decorator: ``cls(...)`` with a positional argument or an unknown keyword lists the valid fields.
+
+    Wraps the dataclass constructor (its signature stays visible to ``inspect`` and ``help``); the
+    check runs once per construction, before any field is validated.
+    """
+    import functools
+
+    init = cls.__init__
+
+    @functools.wraps(init)
+    def __init__(self, *args, **kwargs):
+        _check_keywords(args, kwargs)
+        init(self, *args, **kwargs)
+
+    cls.__init__ = __init__
+    return cls
+
+
 def _check_size(nz: int, ns: int, discrete: bool) -> None:
     """Refuse a grid of more than :data:`MAX_UNKNOWNS` unknowns before anything is allocated."""
     unknowns = nz * ns

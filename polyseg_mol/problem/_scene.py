@@ -24,7 +24,6 @@ from ._fields import (
     _BIN_FIELDS,
     _DOTTED,
     _PATHS,
-    _check_keywords,
     _check_size,
     _choice,
     _fail,
@@ -33,12 +32,14 @@ from ._fields import (
     _number,
     _numbers,
     _toml_value,
+    keywords_listed,
 )
 from ._terms import _extra_terms
 from ._toml import read_toml
 
 FLUXES = ("consistent", "paper")
 
+@keywords_listed
 @dataclass(frozen=True, kw_only=True)
 class Scene:
     """A frozen, validated segregation problem (paper eq. 3.2 on a (z, s) grid).
@@ -125,10 +126,6 @@ class Scene:
     limiter: str = "superbee"
     flux: str = "consistent"
     manufactured: str | None = None
-
-    def __new__(cls, *args, **kwargs):
-        _check_keywords(args, kwargs)  # the constructor's own TypeError would not list the fields
-        return super().__new__(cls)
 
     def __post_init__(self):
         set_ = lambda f, v: object.__setattr__(self, f, v)  # noqa: E731
