@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model._physics import Physics
+from ._steady import check_steady
 
 QUANTITIES = ("phi", "sbar")
 TIME_MATCH = 1e-12
@@ -102,6 +103,16 @@ def error(reference, result, *, quantity: str = "phi", times=None) -> ErrorNorms
     Returns
     -------
     ErrorNorms
+
+    Raises
+    ------
+    ValueError
+        If ``result`` does not solve the reference's problem, ``times`` are
+        not its outputs, or, against a steady state, the run is not steady at
+        the compared outputs: its steady criterion (``Result.steady_criterion``)
+        must be at most its ``steady_tol`` where it was asked to stop at a
+        steady state (1 % over it allowed), else at most 1e-8
+        (:func:`~polyseg_mol.exact._steady.steady_threshold` says why).
     """
     if quantity not in QUANTITIES:
         raise ValueError(f"quantity: must be one of {', '.join(QUANTITIES)}, got {quantity!r}")
@@ -116,6 +127,8 @@ def error(reference, result, *, quantity: str = "phi", times=None) -> ErrorNorms
     dz = result.model.grid.dz
     w = result.weights
     rows = [int(np.argmin(np.abs(result.t - ti))) for ti in chosen]
+    if getattr(reference, "steady", False):
+        _check_result_steady(result, rows)
     e = np.stack([result.phi[k] - reference.cell_averages(nz, ti) for k, ti in zip(rows, chosen, strict=True)])
     if quantity == "sbar":
         e = e @ (w * result.s)
@@ -125,6 +138,17 @@ def error(reference, result, *, quantity: str = "phi", times=None) -> ErrorNorms
         weights = w
     l1, l2, top = field_norms(e, weights, dz)
     return ErrorNorms(t=chosen, l1_t=l1, l2_t=l2, max_t=top, quantity=quantity, reference=reference.name)
+
+
+def _check_result_steady(result, rows):
+    steady_tol = result.options.get("steady_tol")
+    note = ""
+    if steady_tol is not None and result.t_steady is None:
+        note = f"; it did not reach its steady_tol by t = {result.t[-1]:.6g}"
+        if result.closest_steady is not None:
+            low, when = result.closest_steady
+            note += f" (its smallest criterion: {low:.3g} at t = {when:.6g})"
+    check_steady(result.model, result.phi[rows], result.t[rows], steady_tol=steady_tol, note=note)
 
 
 #: the error norms, in the order :func:`field_norms` returns them

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..exact._error import check_norm, largest_norm
+from ..exact._steady import check_steady
 from ._protocol import Study
 from ._sweep import sweep
 from ._transfer import coarsen
@@ -93,7 +94,9 @@ def convergence(scene, refine, *, method="tvd", quantity="phi", norm="l1", refer
     norm : {"l1", "l2", "max"}
         For fields: over z and s (weights ``ds``), the largest over ``times``.
     reference : exact reference, Result, float or None
-        None: self-convergence with Richardson extrapolation.
+        None: self-convergence with Richardson extrapolation.  Against an
+        exact steady state every level must be steady at the compared
+        outputs (see :func:`polyseg_mol.exact.error`).
     times : sequence of float, optional
         Output times compared (default each level's last output: its steady
         state when ``steady_tol`` is given).
@@ -101,6 +104,14 @@ def convergence(scene, refine, *, method="tvd", quantity="phi", norm="l1", refer
         As for :func:`~polyseg_mol.sweep` (default in this process, no bar).
     **solve_options
         Passed to every solve.
+
+    Raises
+    ------
+    ValueError
+        Bad input, before any work; or, against an exact steady state, a
+        level that is not steady (its steady criterion, where and the threshold).
+    RuntimeError
+        A level failed.
     """
     import pandas as pd
 
@@ -123,6 +134,8 @@ def convergence(scene, refine, *, method="tvd", quantity="phi", norm="l1", refer
     bad = [str(m) for m, s in zip(ds.message.values, ds.status.values, strict=True) if s != "ok"]
     if bad:
         raise RuntimeError(f"convergence: a level failed: {bad[0]}")
+    if quantity in FIELDS and getattr(reference, "steady", False):
+        _check_levels_steady(scene, ds, key, levels, times, solve_options.get("steady_tol"))
     values = _values(scene, ds, key, levels, quantity, None if times is None else list(times))
     times = [float(np.nanmax(ds["t"].values[-1]))] if times is None and quantity in FIELDS else times
     h = [1.0 / lv if key in ("nz", "ns") else float(lv) for lv in levels]
@@ -134,6 +147,20 @@ def convergence(scene, refine, *, method="tvd", quantity="phi", norm="l1", refer
     name = quantity if isinstance(quantity, str) else getattr(quantity, "__name__", "quantity")
     ref = "self-convergence" if reference is None else getattr(reference, "name", type(reference).__name__)
     return Convergence(table=table, refined=key, quantity=name, norm=norm, reference=ref)
+
+
+def _check_levels_steady(scene, ds, key, levels, times, steady_tol):
+    """Refuse to compare a level that is not at a steady state with the exact steady state."""
+    from ..model._model import Model
+
+    for k, level in enumerate(levels):
+        sc = scene.override({REFINE[key]: level}) if key in ("nz", "ns") else scene
+        model = Model.from_scene(sc)
+        t = ds["t"].values[k]
+        t = t[~np.isnan(t)]
+        rows = [t.size - 1] if times is None else [int(np.argmin(np.abs(t - ti))) for ti in times]
+        phi = ds["phi"].values[k][rows][:, :model.nz, :model.ns]
+        check_steady(model, phi, t[rows], steady_tol=steady_tol, what=f"refine.{key} = {level}")
 
 
 def _field_norm(e, weights, dz, norm):

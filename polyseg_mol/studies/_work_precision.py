@@ -87,6 +87,21 @@ def _settings(methods, settings):
     return chosen
 
 
+def _check_points_steady(scene, ds, plan, steady_tol):
+    """Refuse to compare a point that is not at a steady state with the exact steady state."""
+    from ..exact._steady import check_steady
+    from ..model._model import Model
+
+    model = Model.from_scene(scene)
+    for k, (m, name, value) in enumerate(plan):
+        point = ds.isel(point=k)
+        if str(point.status.values) != "ok":
+            continue
+        t = point["t"].values[~np.isnan(point["t"].values)]
+        phi = point["phi"].values[: t.size, : scene.nz, : scene.n_sizes]
+        check_steady(model, phi[-1:], t[-1:], steady_tol=steady_tol, what=f"method {m!r} at {name} = {value:g}")
+
+
 def work_precision(scene, methods, *, settings=None, reference=None, repeats=3, norm="max", atol_ratio=1e-3,
                    workers=1, progress=False, **solve_options) -> WorkPrecision:
     """Error against wall time of ``methods`` over their accuracy settings on ``scene``.
@@ -98,7 +113,9 @@ def work_precision(scene, methods, *, settings=None, reference=None, repeats=3, 
     settings : dict, optional
         ``{method: [rtol or cfl values]}``; default rtol 1e-3 ... 1e-8, cfl 0.8 ... 0.1.
     reference : exact reference, Result or None
-        Default: ``cvode`` at rtol 1e-11, atol 1e-14.
+        Default: ``cvode`` at rtol 1e-11, atol 1e-14.  Against an exact
+        steady state every point must be steady at its last output (see
+        :func:`polyseg_mol.exact.error`); that is checked after the first round.
     repeats : int
         Rounds; the table gives the minimum and median wall time over them.
     norm : {"l1", "l2", "max"}
@@ -108,6 +125,12 @@ def work_precision(scene, methods, *, settings=None, reference=None, repeats=3, 
         Worker processes per round (1 keeps the timings free of contention).
     progress : bool
         A progress bar per round on stderr (drawn on a terminal only).
+
+    Raises
+    ------
+    ValueError
+        Against an exact steady state, a point not at a steady state (its
+        steady criterion, where and the threshold).
     """
     import pandas as pd
 
@@ -121,8 +144,13 @@ def work_precision(scene, methods, *, settings=None, reference=None, repeats=3, 
             "rtol": [v if n == "rtol" else None for _, n, v in plan],
             "atol": [v * atol_ratio if n == "rtol" else None for _, n, v in plan],
             "cfl": [v if n == "cfl" else None for _, n, v in plan]}
-    rounds = [sweep(scene, vary, zip=True, outputs=["phi", "t"], workers=workers, fresh=(r == 0 and workers > 0),
-                    progress=progress and f"round {r + 1}/{repeats}", **solve_options) for r in range(repeats)]
+    rounds = []
+    for r in range(repeats):
+        rounds.append(sweep(scene, vary, zip=True, outputs=["phi", "t"], workers=workers,
+                            fresh=(r == 0 and workers > 0), progress=progress and f"round {r + 1}/{repeats}",
+                            **solve_options))
+        if r == 0 and getattr(reference, "steady", False):  # before the repeats: a wrong study is refused early
+            _check_points_steady(scene, rounds[0], plan, solve_options.get("steady_tol"))
     reference_at = _reference_state(scene, reference, solve_options)
     rows = []
     for k, (m, name, value) in enumerate(plan):
