@@ -1,4 +1,5 @@
-"""Studies and exact references that refuse a plausible wrong number: unsteady runs against a steady state."""
+"""Studies and exact references that refuse a plausible wrong number: unsteady runs against a steady state,
+refinement levels out of order or of a setting the method does not take."""
 
 import re
 
@@ -7,12 +8,22 @@ import pytest
 import polyseg_mol as pm
 from polyseg_mol import exact
 from polyseg_mol.cli import main
-from polyseg_mol.studies import _work_precision
+from polyseg_mol.studies import _convergence, _work_precision
 
 # segregating until about t = 12; at t = 2 it is far from steady
 BIMIXTURE = pm.Scene(sizes=(0.5, 1.0), mixture="fractions", fractions=(0.4, 0.6), C=1.0, D=0.05, shear="uniform",
                      limiter="vanalbada", nz=10, t_end=2.0, outputs=[0.0, 2.0])
 CRITERION = r"steady criterion int int \|dphi/dt\| dz ds is "
+
+
+@pytest.fixture
+def no_work(monkeypatch):
+    """Make any sweep an error: what these tests refuse must be refused before work starts."""
+    def refuse(*args, **kwargs):
+        raise AssertionError("work started")
+
+    monkeypatch.setattr(_convergence, "sweep", refuse)
+    monkeypatch.setattr(_work_precision, "sweep", refuse)
 
 
 # -- a steady reference needs a steady run --------------------------------------------------
@@ -61,3 +72,26 @@ def test_work_precision_against_a_steady_state_refuses_after_one_round(monkeypat
         pm.work_precision(BIMIXTURE, ["tvd"], settings={"tvd": [0.4]}, reference=exact.steady_state(BIMIXTURE),
                           repeats=3, workers=0)
     assert len(rounds) == 1
+
+
+# -- refinement levels and settings, refused before any work ------------------------------
+@pytest.mark.parametrize("refine, method, message", [
+    ({"cfl": [0.1, 0.2, 0.4]}, "tvd", "refine.cfl: levels must go from coarse to fine (cfl decreasing), "
+                                      "e.g. [0.4, 0.2, 0.1]; got [0.1, 0.2, 0.4]"),
+    ({"nz": [20, 40, 10]}, "tvd", "refine.nz: levels must go from coarse to fine (nz increasing), e.g. [10, 20, 40]"),
+    ({"rtol": [1e-6, 1e-4]}, "cvode", "refine.rtol: levels must go from coarse to fine (rtol decreasing)"),
+    ({"nz": [10, 10]}, "tvd", "refine.nz: levels must differ"),
+    ({"nz": ["10", "20"]}, "tvd", "refine.nz: levels must be finite numbers"),
+    ({"rtol": [1e-4, 1e-6]}, "tvd", "refine.rtol: method 'tvd' takes no rtol (it is explicit: refine cfl)"),
+    ({"cfl": [0.4, 0.2]}, "cvode", "refine.cfl: method 'cvode' takes no cfl (it is adaptive: refine rtol)"),
+    ({"cfl": [0.4, -0.2]}, "tvd", "refine.cfl: option 'cfl' of method 'tvd': must be"),
+])
+def test_convergence_refuses_bad_levels_before_any_work(refine, method, message, no_work):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        pm.convergence(BIMIXTURE, refine, method=method)
+
+
+def test_cli_converge_refuses_fine_to_coarse_levels(capsys, no_work):
+    assert main(["converge", "paper-fig2", "--refine", "cfl=0.1,0.2,0.4"]) == 2
+    err = capsys.readouterr().err
+    assert "refine.cfl: levels must go from coarse to fine" in err and "Traceback" not in err

@@ -27,11 +27,14 @@ import numpy as np
 
 from ..exact._error import check_norm, largest_norm
 from ..exact._steady import check_steady
+from ..integrators import get_integrator
 from ._protocol import Study
 from ._sweep import sweep
 from ._transfer import coarsen
 
 REFINE = {"nz": "grid.nz", "ns": "sizes.ns", "cfl": "cfl", "rtol": "rtol"}
+#: the refined settings that refine by decreasing (the others by increasing)
+DECREASING = ("cfl", "rtol")
 FIELDS = ("phi", "sbar")
 ASYMPTOTIC = 0.15
 
@@ -87,7 +90,9 @@ def convergence(scene, refine, *, method="tvd", quantity="phi", norm="l1", refer
     scene : Scene
     refine : dict
         One of ``{"nz": [...]}``, ``{"ns": [...]}`` (integer factors), ``{"cfl": [...]}``,
-        ``{"rtol": [...]}`` (``atol = rtol / 100``), coarse to fine.
+        ``{"rtol": [...]}`` (``atol = rtol / 100``), coarse to fine: ``nz`` and
+        ``ns`` increasing, ``cfl`` and ``rtol`` decreasing (other orders are
+        refused), the setting one that ``method`` takes.
     method : str
     quantity : {"phi", "sbar", "segregation_time"} or callable
         A callable of a Result gives a scalar.
@@ -122,6 +127,7 @@ def convergence(scene, refine, *, method="tvd", quantity="phi", norm="l1", refer
     levels = list(levels)
     if len(levels) < 2:
         raise ValueError(f"refine: give at least two levels of {key}, got {levels}")
+    _check_levels(key, levels, method)
     if not (callable(quantity) or quantity in (*FIELDS, "segregation_time")):
         raise ValueError(f"quantity: phi, sbar, segregation_time or a function of a Result, got {quantity!r}")
     if key == "rtol":
@@ -147,6 +153,37 @@ def convergence(scene, refine, *, method="tvd", quantity="phi", norm="l1", refer
     name = quantity if isinstance(quantity, str) else getattr(quantity, "__name__", "quantity")
     ref = "self-convergence" if reference is None else getattr(reference, "name", type(reference).__name__)
     return Convergence(table=table, refined=key, quantity=name, norm=norm, reference=ref)
+
+
+def _check_levels(key, levels, method):
+    """Refuse, before any work, levels that are not numbers going from coarse to fine, or a setting the
+    method does not take."""
+    if not all(isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+               and math.isfinite(v) for v in levels):
+        raise ValueError(f"refine.{key}: levels must be finite numbers, got {levels}")
+    if len(set(levels)) < len(levels):
+        raise ValueError(f"refine.{key}: levels must differ, got {levels}")
+    decreasing = key in DECREASING
+    steps = np.diff(np.asarray(levels, dtype=float))
+    if not np.all(steps < 0 if decreasing else steps > 0):
+        raise ValueError(f"refine.{key}: levels must go from coarse to fine ({key} "
+                         f"{'decreasing' if decreasing else 'increasing'}), e.g. {sorted(levels, reverse=decreasing)}; "
+                         f"got {levels}")
+    if key in ("nz", "ns"):
+        return
+    cls = get_integrator(method)
+    declared = {o.name: o for o in cls.options}
+    if key not in declared:
+        kind = "explicit: refine cfl" if key == "rtol" else "adaptive: refine rtol"
+        raise ValueError(f"refine.{key}: method {method!r} takes no {key} (it is {kind}); "
+                         f"its options: {', '.join(declared) or 'none'}")
+    try:
+        for v in levels:
+            declared[key].validate(v, method)
+            if key == "rtol" and "atol" in declared:
+                declared["atol"].validate(v / 100, method)
+    except ValueError as exc:
+        raise ValueError(f"refine.{key}: {exc}") from None
 
 
 def _check_levels_steady(scene, ds, key, levels, times, steady_tol):
