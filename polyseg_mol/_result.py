@@ -244,6 +244,8 @@ class Result:
             lists those that do).
         FileNotFoundError
             If the directory does not exist.
+        IsADirectoryError
+            If ``path`` is a directory (checked before anything is written).
         """
         from .io._formats import save
 

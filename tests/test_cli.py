@@ -255,6 +255,22 @@ def test_run_unwritable_directory_even_for_root(capsys):
     _assert_usage_error(capsys, ["run", "paper-fig2", "--out", str(out)], "--out", out)
 
 
+def test_saving_onto_a_directory_names_the_path_given(tmp_path):
+    """Result.save / to_netcdf onto a directory: the error names that path (not a temporary file),
+    says it is a directory, and nothing is written into it."""
+    result = solve(Scene.builtin("paper-fig2").override({"grid.nz": 8, "time.t_end": 0.1}), "tvd")
+    for name in ("a_directory", "run.nc"):
+        (tmp_path / name).mkdir()
+    (tmp_path / "link.nc").symlink_to(tmp_path / "run.nc")
+    for name in ("a_directory", "run.nc", "link.nc"):
+        given = str(tmp_path / name)
+        for write in (result.to_netcdf, result.save):
+            with pytest.raises(IsADirectoryError) as caught:
+                write(given)
+            assert str(caught.value) == f"{given!r} is a directory; give the name of a file to write"
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["a_directory", "link.nc", "run.nc"]
+
+
 def test_run_same_out_and_plot(capsys, tmp_path):
     out, fig = tmp_path / "same.nc", tmp_path / "same.png"
     fig.symlink_to(out)  # two names, one file

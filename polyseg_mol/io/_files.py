@@ -19,12 +19,29 @@ def destination(path) -> Path:
     return Path(os.path.realpath(path))
 
 
+def refuse_directory(path) -> None:
+    """Raise ``IsADirectoryError`` naming ``path`` as given when it is (or links to) a directory.
+
+    Called before anything is written: else the failure comes only when
+    the finished temporary file is moved onto the directory, and names
+    that temporary file.
+    """
+    if destination(path).is_dir():
+        raise IsADirectoryError(f"{str(path)!r} is a directory; give the name of a file to write")
+
+
 def temporary_beside(path, suffix: str = ".tmp", *, into: list) -> str:
     """A new empty temporary file (mode 0600) in the directory of :func:`destination` ``(path)``.
 
     Its name is appended to ``into`` before the file exists, so that an
     interrupt at any moment leaves no file that ``into`` does not name.
+
+    Raises
+    ------
+    IsADirectoryError
+        If ``path`` is a directory (:func:`refuse_directory`).
     """
+    refuse_directory(path)
     target = destination(path)
     while True:
         into.append(str(target.parent / f".{target.name}.{secrets.token_hex(6)}{suffix}"))

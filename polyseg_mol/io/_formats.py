@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import _netcdf
-from ._files import publish, temporary_beside
+from ._files import publish, refuse_directory, temporary_beside
 
 KINDS = ("dataset", "table")
 
@@ -122,6 +122,7 @@ def save_together(outputs, kind: str = "dataset") -> list[Path]:
     for item in outputs:
         path, data, what = item if len(item) == 3 else (*item, kind)
         path = Path(path)
+        refuse_directory(path)
         if not path.parent.is_dir():
             raise FileNotFoundError(f"{str(path)!r}: its directory {str(path.parent)!r} does not exist")
         plan.append((path, data, format_for(path, what)))
@@ -155,6 +156,8 @@ def save(path, data, kind: str = "dataset") -> Path:
         lists those that do).
     FileNotFoundError
         If the directory does not exist.
+    IsADirectoryError
+        If ``path`` is a directory.
     """
     return save_together([(path, data)], kind)[0]
 
