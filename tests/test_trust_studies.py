@@ -1,8 +1,9 @@
 """Studies and exact references that refuse a plausible wrong number: unsteady runs against a steady state,
-refinement levels out of order or of a setting the method does not take."""
+refinement levels out of order, settings a method does not take, and malformed study input."""
 
 import re
 
+import numpy as np
 import pytest
 
 import polyseg_mol as pm
@@ -95,3 +96,25 @@ def test_cli_converge_refuses_fine_to_coarse_levels(capsys, no_work):
     assert main(["converge", "paper-fig2", "--refine", "cfl=0.1,0.2,0.4"]) == 2
     err = capsys.readouterr().err
     assert "refine.cfl: levels must go from coarse to fine" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("methods, settings, message", [
+    (["tvd"], {"tvd": [{"cfl": 0.4}]}, "settings['tvd']: a list of cfl values (numbers), e.g. {'tvd': [0.4, 0.2]}; "
+                                       "got [{'cfl': 0.4}]"),
+    (["tvd"], {"tvd": 0.4}, "settings['tvd']: a list of cfl values, e.g. {'tvd': [0.4, 0.2]}; got 0.4"),
+    (["tvd"], [0.4], "settings: a dict of method -> list of rtol (adaptive) or cfl (explicit) values"),
+    (["tvd"], {"cvode": [1e-4]}, "settings: 'cvode' is not one of the methods (tvd)"),
+    (["cvode"], {"cvode": []}, "settings['cvode']: method 'cvode' needs at least one rtol"),
+    (["cvode"], {"cvode": [1e-4, 0.0]}, "settings['cvode']: option 'rtol' of method 'cvode'"),
+    (["tvd", "tvd"], None, "methods: 'tvd' is given more than once"),
+    ([], None, "methods: give at least one method"),
+    ([3], None, "methods: names of methods (strings), got 3"),
+])
+def test_work_precision_refuses_malformed_input_before_any_work(methods, settings, message, no_work):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        pm.work_precision(BIMIXTURE, methods, settings=settings, repeats=1, workers=0)
+
+
+def test_work_precision_takes_one_method_name():
+    wp = pm.work_precision(BIMIXTURE, "tvd", settings={"tvd": [0.4]}, repeats=1, workers=0)
+    assert wp.table["method"].tolist() == ["tvd"] and np.isfinite(wp.table["error"]).all()

@@ -74,15 +74,62 @@ class WorkPrecision(Study):
         return draw_work_precision(self.table, norm=self.norm, ax=ax)
 
 
-def _settings(methods, settings):
+def _methods(methods) -> list:
+    """``methods`` as a list of distinct names (one name alone is a list of one)."""
+    if isinstance(methods, str):
+        return [methods]
+    if not hasattr(methods, "__iter__") or isinstance(methods, (bytes, dict)):
+        raise ValueError(f"methods: a method name or a list of them, e.g. ['cvode', 'tvd'], got {methods!r}")
+    methods = list(methods)
+    if not methods:
+        raise ValueError("methods: give at least one method")
+    for m in methods:
+        if not isinstance(m, str):
+            raise ValueError(f"methods: names of methods (strings), got {m!r}")
+        if methods.count(m) > 1:
+            raise ValueError(f"methods: {m!r} is given more than once")
+    return methods
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+
+
+def _settings(methods, settings, atol_ratio):
+    """Per method, the name of its accuracy setting and its values, validated before any work."""
+    example = "{'cvode': [1e-4, 1e-6], 'tvd': [0.4, 0.2]}"
+    if settings is None:
+        settings = {}
+    if not isinstance(settings, dict):
+        raise ValueError(f"settings: a dict of method -> list of rtol (adaptive) or cfl (explicit) values, "
+                         f"e.g. {example}; got {settings!r}")
+    for m in settings:
+        if m not in methods:
+            raise ValueError(f"settings: {m!r} is not one of the methods ({', '.join(map(str, methods))})")
     chosen = {}
     for m in methods:
         cls = get_integrator(m)
-        given = (settings or {}).get(m)
         name = "rtol" if cls.adaptive else "cfl"
-        values = list(given) if given is not None else list(DEFAULT_RTOLS if cls.adaptive else DEFAULT_CFLS)
-        if not values:
-            raise ValueError(f"settings: method {m!r} needs at least one {name}")
+        given = settings.get(m)
+        form = f"{{{m!r}: {[1e-4, 1e-6] if cls.adaptive else [0.4, 0.2]}}}"
+        if given is None:
+            values = list(DEFAULT_RTOLS if cls.adaptive else DEFAULT_CFLS)
+        elif isinstance(given, (str, bytes, dict)) or not hasattr(given, "__iter__"):
+            raise ValueError(f"settings[{m!r}]: a list of {name} values, e.g. {form}; got {given!r}")
+        else:
+            values = list(given)
+            if not values:
+                raise ValueError(f"settings[{m!r}]: method {m!r} needs at least one {name}, e.g. {form}")
+            if not all(_is_number(v) for v in values):
+                raise ValueError(f"settings[{m!r}]: a list of {name} values (numbers), e.g. {form}; got {given!r}")
+        declared = {o.name: o for o in cls.options}
+        try:
+            for v in values:
+                declared[name].validate(v, m)
+                if name == "rtol" and "atol" in declared:
+                    declared["atol"].validate(v * atol_ratio, m)
+        except ValueError as exc:
+            raise ValueError(f"settings[{m!r}]: {exc}") from None
         chosen[m] = (name, values)
     return chosen
 
@@ -109,9 +156,12 @@ def work_precision(scene, methods, *, settings=None, reference=None, repeats=3, 
     Parameters
     ----------
     scene : Scene
-    methods : sequence of str
+    methods : str or sequence of str
+        One method name, or several (each once).
     settings : dict, optional
-        ``{method: [rtol or cfl values]}``; default rtol 1e-3 ... 1e-8, cfl 0.8 ... 0.1.
+        ``{method: [rtol or cfl values]}``, e.g. ``{"cvode": [1e-4, 1e-6],
+        "tvd": [0.4, 0.2]}``: rtol for adaptive methods, cfl for explicit ones;
+        default rtol 1e-3 ... 1e-8, cfl 0.8 ... 0.1.  Checked before any work.
     reference : exact reference, Result or None
         Default: ``cvode`` at rtol 1e-11, atol 1e-14.  Against an exact
         steady state every point must be steady at its last output (see
@@ -129,15 +179,17 @@ def work_precision(scene, methods, *, settings=None, reference=None, repeats=3, 
     Raises
     ------
     ValueError
-        Against an exact steady state, a point not at a steady state (its
-        steady criterion, where and the threshold).
+        Bad input, before any work; against an exact steady state, a point
+        not at a steady state (its steady criterion, where and the threshold).
     """
     import pandas as pd
 
     check_norm(norm)
     if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
         raise ValueError(f"repeats: a positive integer, got {repeats!r}")
-    chosen = _settings(list(methods), settings)
+    if not _is_number(atol_ratio) or not 0 < atol_ratio < math.inf:
+        raise ValueError(f"atol_ratio: a positive number, got {atol_ratio!r}")
+    chosen = _settings(_methods(methods), settings, atol_ratio)
     depth = max(len(v) for _, v in chosen.values())
     plan = [(m, name, values[k]) for k in range(depth) for m, (name, values) in chosen.items() if k < len(values)]
     vary = {"method": [m for m, _, _ in plan],
