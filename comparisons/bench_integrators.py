@@ -83,11 +83,9 @@ def cost_at(wp, method, target):
     along the line through its two most accurate points); NaN when neither applies.
     """
     rows = wp.table[(wp.table["method"] == method) & (wp.table["status"] == "ok")].sort_values("error")
-    at = wp.cost_at(target).get(method, math.nan)
-    if math.isfinite(at):
-        return at, "interpolated"
-    if len(rows) and (rows["error"] <= target).all():
-        return float(rows["wall_min"].min()), "at most"
+    at = wp.cost_at(target).loc[method]
+    if at["bound"] != "unreached":
+        return float(at["wall_min"]), at["bound"]
     if len(rows) < 2:
         return math.nan, ""
     (e0, w0), (e1, w1) = np.log(rows[["error", "wall_min"]].to_numpy()[:2])

@@ -38,8 +38,21 @@ def test_pareto_front_and_cost_at_an_error(study):
     cvode = t[t["method"] == "cvode"]
     middle = math.sqrt(cvode["error"].iloc[0] * cvode["error"].iloc[1])
     cost = study.cost_at(middle)
-    assert cvode["wall_min"].min() <= cost["cvode"] <= cvode["wall_min"].max()
-    assert math.isnan(study.cost_at(1e-30)["cvode"])
+    assert cost.index.tolist() == ["tvd-ssprk3", "cvode"] and cost.loc["cvode", "bound"] == "interpolated"
+    assert cvode["wall_min"].min() <= cost.loc["cvode", "wall_min"] <= cvode["wall_min"].max()
+    unreached = study.cost_at(1e-30)
+    assert math.isnan(unreached.loc["cvode", "wall_min"]) and (unreached["bound"] == "unreached").all()
+
+
+def test_cost_at_an_error_every_point_beats_is_at_most_the_cheapest(study):
+    t = study.table
+    loose = 10 * t["error"].max()  # every point of every method is more accurate
+    cost = study.cost_at(loose)
+    assert (cost["bound"] == "at most").all()
+    for method, rows in t.groupby("method"):
+        assert cost.loc[method, "wall_min"] == rows["wall_min"].min()
+    with pytest.raises(ValueError, match="error: a positive number"):
+        study.cost_at(0.0)
 
 
 def test_exact_reference_and_fresh_worker_memory(tmp_path):

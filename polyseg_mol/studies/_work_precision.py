@@ -55,17 +55,48 @@ class WorkPrecision(Study):
                 best = row["error"]
         return self.table.loc[keep]
 
-    def cost_at(self, error: float) -> dict:
-        """Each method's minimum wall time at ``error``, interpolated in log-log between its points (NaN
-        where its errors do not bracket it)."""
+    def cost_at(self, error: float):
+        """Each method's minimum wall time at ``error``, and which kind of value it is.
+
+        Parameters
+        ----------
+        error : float
+            The target error (positive), in the study's norm.
+
+        Returns
+        -------
+        pandas.DataFrame
+            One row per method (index ``method``, in the table's order), columns
+            ``wall_min`` and ``bound``:
+
+            - ``"interpolated"``: the method's errors bracket ``error``; its
+              wall time interpolated in log-log between its points;
+            - ``"at most"``: every point of the method is at least as accurate
+              as ``error``, so the cost of reaching ``error`` is at most that of
+              its cheapest point, whose wall time is given;
+            - ``"unreached"``: no point of the method is as accurate (or none
+              ran); ``wall_min`` is NaN.
+        """
+        import pandas as pd
+
+        if not _is_number(error) or not 0 < error < math.inf:
+            raise ValueError(f"error: a positive number, got {error!r}")
+        target = math.log(error)
+        ok = self.table[(self.table["status"] == "ok") & np.isfinite(self.table["error"])
+                        & np.isfinite(self.table["wall_min"])]
         out = {}
-        for method, rows in self.table[self.table["status"] == "ok"].groupby("method", sort=False):
+        for method in self.table["method"].unique():
+            rows = ok[ok["method"] == method]
             e, w = np.log(rows["error"].to_numpy()), np.log(rows["wall_min"].to_numpy())
             order = np.argsort(e)
             e, w = e[order], w[order]
-            target = math.log(error)
-            out[method] = float(np.exp(np.interp(target, e, w))) if e[0] <= target <= e[-1] else math.nan
-        return out
+            if e.size and e[0] <= target <= e[-1]:
+                out[method] = (float(np.exp(np.interp(target, e, w))), "interpolated")
+            elif e.size and target > e[-1]:
+                out[method] = (float(rows["wall_min"].min()), "at most")
+            else:
+                out[method] = (math.nan, "unreached")
+        return pd.DataFrame.from_dict(out, orient="index", columns=["wall_min", "bound"]).rename_axis("method")
 
     def plot(self, ax=None):
         """Log error against log wall time, one line per method; returns the Figure."""
