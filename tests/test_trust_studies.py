@@ -17,6 +17,11 @@ BIMIXTURE = pm.Scene(sizes=(0.5, 1.0), mixture="fractions", fractions=(0.4, 0.6)
 CRITERION = r"steady criterion int int \|dphi/dt\| dz ds is "
 
 
+@pytest.fixture(scope="module")
+def steady():
+    return exact.steady_state(BIMIXTURE)
+
+
 @pytest.fixture
 def no_work(monkeypatch):
     """Make any sweep an error: what these tests refuse must be refused before work starts."""
@@ -28,30 +33,30 @@ def no_work(monkeypatch):
 
 
 # -- a steady reference needs a steady run --------------------------------------------------
-def test_error_refuses_a_run_that_is_not_steady():
+def test_error_refuses_a_run_that_is_not_steady(steady):
     result = pm.solve(BIMIXTURE, "tvd")
     value = result.steady_criterion[-1]
     with pytest.raises(ValueError, match=CRITERION + re.escape(f"{value:.3g} at t = 2, above 1e-08 (the default")):
-        exact.error(exact.steady_state(BIMIXTURE), result)
+        exact.error(steady, result)
 
 
-def test_error_refuses_a_run_that_missed_its_steady_tol():
+def test_error_refuses_a_run_that_missed_its_steady_tol(steady):
     result = pm.solve(BIMIXTURE, "tvd", steady_tol=1e-10)
     assert result.t_steady is None
     with pytest.raises(ValueError, match=r"above 1e-10 \(the run's steady_tol.*did not reach its steady_tol by t = 2"):
-        exact.error(exact.steady_state(BIMIXTURE), result)
+        exact.error(steady, result)
 
 
-def test_a_run_stopped_at_its_steady_tol_is_accepted():
+def test_a_run_stopped_at_its_steady_tol_is_accepted(steady):
     result = pm.solve(BIMIXTURE.replace(t_end=30.0), "tvd", steady_tol=1e-4)
     assert result.t_steady is not None and result.steady_criterion[-1] > 1e-8  # above the default: its own tol
-    norms = exact.error(exact.steady_state(BIMIXTURE), result)
+    norms = exact.error(steady, result)
     assert norms.t.tolist() == [result.t_steady] and 0 < norms.max < 0.1
 
 
-def test_convergence_against_a_steady_state_refuses_unsteady_levels():
+def test_convergence_against_a_steady_state_refuses_unsteady_levels(steady):
     with pytest.raises(ValueError, match=r"refine.nz = 10: not at a steady state.*" + CRITERION + r".* at t = 2,"):
-        pm.convergence(BIMIXTURE, {"nz": [10, 20]}, reference=exact.steady_state(BIMIXTURE))
+        pm.convergence(BIMIXTURE, {"nz": [10, 20]}, reference=steady)
 
 
 def test_cli_converge_against_steady_refuses_an_unsteady_run(capsys):
@@ -61,7 +66,7 @@ def test_cli_converge_against_steady_refuses_an_unsteady_run(capsys):
     assert code == 2 and "refine.nz = 10: not at a steady state" in err and "Traceback" not in err
 
 
-def test_work_precision_against_a_steady_state_refuses_after_one_round(monkeypatch):
+def test_work_precision_against_a_steady_state_refuses_after_one_round(monkeypatch, steady):
     rounds = []
 
     def counted(*args, **kwargs):
@@ -70,7 +75,7 @@ def test_work_precision_against_a_steady_state_refuses_after_one_round(monkeypat
 
     monkeypatch.setattr(_work_precision, "sweep", counted)
     with pytest.raises(ValueError, match=r"method 'tvd' at cfl = 0.4: not at a steady state.*" + CRITERION):
-        pm.work_precision(BIMIXTURE, ["tvd"], settings={"tvd": [0.4]}, reference=exact.steady_state(BIMIXTURE),
+        pm.work_precision(BIMIXTURE, ["tvd"], settings={"tvd": [0.4]}, reference=steady,
                           repeats=3, workers=0)
     assert len(rounds) == 1
 
