@@ -30,6 +30,11 @@ def test_sweep_writes_table_store_and_resumes(tmp_path, capsys):
     (["--vary", "physics.C=[0.5"], "--vary: the values of physics.C are not a JSON list"),
     (["--vary", "physics.Q=[1]"], "physics.Q: not a scene key or solve setting"),
     (["--vary", "physics.C=[1]", "--resume"], "--resume: needs --out"),
+    # a fixed option beside the same one swept would be silently replaced by the swept values
+    (["--set", "grid.nz=8", "--set", "time.t_end=0.1", "--vary", 'method=["tvd", "cvode"]', "--method", "cvode"],
+     "--method: the method is swept (--vary method=...); give one or the other"),
+    (["--set", "grid.nz=8", "--set", "time.t_end=0.1", "--vary", "cfl=[0.4, 0.2]", "--cfl", "0.05"],
+     "cfl: both swept and given as a fixed setting (0.05); give one or the other"),
 ])
 def test_sweep_bad_input(extra, message, tmp_path, capsys):
     assert main(["sweep", "fig4b", "--workers", "0", *extra]) == 2
@@ -68,6 +73,8 @@ def test_study_outputs_are_checked_before_any_work(extra, message, tmp_path, cap
     (["--refine", "dz=1,2"], "refine: one of"),
     (["--refine", "nz=a,b"], "--refine: levels must be numbers"),
     (["--refine", "nz=10,20", "--reference", "riemann"], "Riemann solution"),
+    (["--refine", "cfl=0.4,0.2", "--cfl", "0.05", "--set", "grid.nz=8", "--set", "time.t_end=0.1"],
+     "cfl: both swept and given as a fixed setting (0.05)"),
 ])
 def test_converge_bad_input(extra, message, tmp_path, capsys):
     assert main(["converge", "paper-fig2", "--out", str(tmp_path / "c.nc"), *extra]) == 2

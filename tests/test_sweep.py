@@ -65,6 +65,7 @@ def test_zip_and_solve_settings_sweep():
     ({"method": ["nope"]}, {}, "method: unknown method 'nope'"),
     ({"physics.C": [1.0]}, {"outputs": ["speed"]}, "outputs: unknown quantity 'speed'"),
     ({"physics.C": [1.0]}, {"resume": True}, "resume: needs the store"),
+    ({"cfl": [0.4, 0.2]}, {"cfl": 0.1}, r"cfl: both swept and given as a fixed setting \(0.1\); give one or the other"),
     ({"physics.C": [1.0]}, {"workers": -1}, "workers: a number of worker processes"),
     ({"physics.C": [1.0]}, {"workers": 0, "timeout": 1.0}, "timeout: needs worker processes"),
 ])

@@ -25,6 +25,7 @@ def add_parsers(sub) -> None:
                            description="Run a scene over the product (or --zip) of swept values; one point per "
                                        "combination, each point's status, statistics and quantities in one table.")
     add_scene_arguments(sweep)
+    sweep.set_defaults(method=None)  # tvd, unless swept: an explicit --method beside --vary method= is refused
     sweep.add_argument("--vary", metavar="NAME=[V1,V2,...]", action="append", default=[],
                        help="a scene key or solve setting and its values as a JSON list (repeatable)")
     sweep.add_argument("--zip", action="store_true", help="pair the lists instead of taking their product")
@@ -160,12 +161,14 @@ def cmd_sweep(args) -> int:
 
     scene = scene_from(args)
     vary = _parse_vary(args.vary)
+    if args.method is not None and "method" in vary:
+        raise ValueError("--method: the method is swept (--vary method=...); give one or the other")
     nc, csv = _outputs_of(args)
     store = None if nc is None else nc.with_name(nc.name + ".points")
     if args.resume and store is None:
         raise ValueError("--resume: needs --out (the points are stored beside it)")
     outputs = [o.strip() for o in args.outputs.split(",") if o.strip()]
-    ds = sweep(scene, vary, method=args.method, outputs=outputs, zip=args.zip, workers=args.workers,
+    ds = sweep(scene, vary, method=args.method or "tvd", outputs=outputs, zip=args.zip, workers=args.workers,
                scheduler=args.scheduler, timeout=args.timeout, store=store, resume=args.resume,
                progress=not args.quiet, **_solve_options(args))
     scalars = [v for v in ds.data_vars if ds[v].dims == ds.status.dims]

@@ -63,7 +63,8 @@ def sweep(scene, vary, *, method="tvd", outputs=None, zip=False, workers=None, s
         A new worker process for every point (local processes only), so that
         ``peak_rss_mb`` is that point's peak (imports included).
     **solve_options
-        Passed to :func:`polyseg_mol.solve` for every point.
+        Passed to :func:`polyseg_mol.solve` for every point; a setting that
+        is also swept is refused.
 
     Returns
     -------
@@ -86,6 +87,10 @@ def sweep(scene, vary, *, method="tvd", outputs=None, zip=False, workers=None, s
     if not isinstance(scene, Scene):
         raise ValueError(f"scene: expected a polyseg_mol.Scene, got {type(scene).__name__}")
     quantities = check_quantities(outputs)
+    both = sorted(set(vary) & set(solve_options)) if isinstance(vary, dict) else []
+    if both:  # the swept values would silently replace the fixed one
+        raise ValueError(f"{both[0]}: both swept and given as a fixed setting ({solve_options[both[0]]!r}); "
+                         "give one or the other")
     names, axes, points = expand(scene, vary, method=method, solve=solve_options, zipped=zip)
     if resume and store is None:
         raise ValueError("resume: needs the store directory the earlier run wrote")
