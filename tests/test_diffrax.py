@@ -127,6 +127,53 @@ def test_steady_times_agree_between_methods(steady):
     assert max(times) - min(times) < 1e-4 * min(times)
 
 
+def test_the_steady_events_bisection_ends_where_the_criterion_is_round_off():
+    """The event's root search asked for |criterion - steady_tol| < 1e-10 steady_tol; a criterion that
+    sums differences of O(1) fluxes cannot be computed to that at steady_tol = 1e-8, and optimistix's
+    bisection ran out of steps (diffrax-kvaerno5 failed on paper-fig2 at steady_tol 1e-8).  Here the
+    same search on a criterion computed with the round-off of O(1) terms: it must end, at the crossing."""
+    import jax.numpy as jnp
+    import optimistix as optx
+
+    from polyseg_mol.integrators.diffrax._program import EVENT_RTOL, event_root_finder
+
+    tol = 1e-8
+
+    def distance(t, big):  # falls through steady_tol at t = 1, with the round-off of terms of size big
+        return (big + tol * (2.0 - t)) - big - tol
+
+    def search(finder, big):
+        return optx.root_find(distance, finder, jnp.float64(1.5), args=jnp.float64(big),
+                              options={"lower": 0.5, "upper": 1.5}, throw=False)
+
+    plain = optx.Bisection(rtol=EVENT_RTOL, atol=EVENT_RTOL * tol, flip=True)  # the search the event made
+    assert search(plain, 1.0).result != optx.RESULTS.successful  # out of steps
+    found = search(event_root_finder(jnp.float64(tol)), 1.0)
+    assert found.result == optx.RESULTS.successful and int(found.stats["num_steps"]) < 100
+    assert abs(float(found.value) - 1.0) < 1e-7  # the round-off of distance (2e-16 / 1e-8) bounds the error
+    # without the round-off (big = 0) |f| is resolved: the search ends where optimistix's does
+    before, after = search(plain, 0.0), search(event_root_finder(jnp.float64(tol)), 0.0)
+    assert before.result == after.result == optx.RESULTS.successful
+    assert float(after.value) == float(before.value) and int(after.stats["num_steps"]) == int(
+        before.stats["num_steps"])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", METHODS)
+def test_a_small_steady_tol_on_a_diffusive_scene_is_found_and_agrees_with_cvode(method):
+    """The end-to-end reproducer of the search above (each diffrax method failed at the event with
+    "the maximum number of steps was reached in the nonlinear solver"): a diffusive bimixture on ten
+    cells at steady_tol 1e-8.  The steady time agrees with cvode's and the criterion there is 1e-8."""
+    scene = pm.Scene.builtin("fig4a").replace(name="fig4a-diffusive", D=0.01, nz=10, t_end=40.0,
+                                               outputs=[0.0, 10.0, 40.0])
+    tols = {"rtol": 1e-8, "atol": 1e-12, "steady_tol": 1e-8}
+    cvode = pm.solve(scene, "cvode", **tols)
+    r = pm.solve(scene, method, **tols, max_steps=STEP_BUDGET)
+    assert cvode.t_steady is not None and r.t_steady is not None
+    assert abs(r.t_steady - cvode.t_steady) < 2e-3 * cvode.t_steady
+    assert r.steady_criterion[-1] == pytest.approx(1e-8, rel=1e-4)
+
+
 def test_failure_is_loud(fig2):
     with pytest.raises(pm.SolverError) as info:
         pm.solve(fig2, "diffrax-tsit5", max_steps=5)

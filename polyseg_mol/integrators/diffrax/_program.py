@@ -27,6 +27,7 @@ from ._linear import BlockTridiagonal, Dense, SizeTridiagonal
 
 DT_MIN_REL = 1e-12  # step size underflow, relative to t_end
 EVENT_RTOL = 1e-10  # relative location accuracy of the steady-state time
+RESOLVED_ULPS = 8  # width, in float64 spacings of t, of a bracket the event's bisection cannot usefully halve
 PROGRESS_INCREMENT = 0.01  # fraction of t_end between progress reports
 
 _count_rhs = _host.count("rhs_evals")
@@ -49,6 +50,36 @@ class _Meter(diffrax.AbstractProgressMeter):
 
     def close(self, state):
         pass
+
+
+class TimeBracketBisection(optx.Bisection):
+    """optimistix's bisection, that also stops once the time bracket is at float64's resolution.
+
+    :class:`~optimistix.Bisection` stops when the bracket is below
+    ``atol + rtol |t|`` *and* ``|f| < atol``.  With ``f`` the steady criterion
+    minus ``steady_tol`` and ``atol`` a fraction of ``steady_tol``, a small
+    ``steady_tol`` asks for the criterion to an accuracy it cannot be computed
+    to (it sums differences of fluxes and carries their round-off, far above
+    ``1e-10 * steady_tol`` on a diffusive scene at ``steady_tol = 1e-8``): the
+    bracket shrank to adjacent floats and the search ran out of steps.  The
+    bracket keeps a sign change of ``f``, so once it is ``RESOLVED_ULPS``
+    float64 spacings wide the crossing is located as well as t can be, and the
+    search stops there.  Where ``|f|`` can be resolved the search ends as
+    optimistix's does, at the same step.
+    """
+
+    def terminate(self, fn, y, args, options, state, tags):
+        done, result = super().terminate(fn, y, args, options, state, tags)
+        width = jnp.abs(state.lower - state.upper)
+        resolved = width <= RESOLVED_ULPS * jnp.finfo(width.dtype).eps * jnp.abs(y)
+        return done | resolved, result
+
+
+def event_root_finder(steady_tol):
+    """The root finder of the steady-state event: the crossing time to ``EVENT_RTOL`` relative to t
+    and the criterion to ``EVENT_RTOL * steady_tol``, or the time to float64's resolution where the
+    criterion cannot be computed that accurately (:class:`TimeBracketBisection`)."""
+    return TimeBracketBisection(rtol=EVENT_RTOL, atol=EVENT_RTOL * steady_tol, flip=True)
 
 
 def newton_solver(model, terms, linear_solver, token=None):
@@ -131,8 +162,7 @@ def lowered(model, scheme, n_eval, has_event, has_progress, max_steps, linear_so
             def distance(t, y, args, **kw):
                 return steady_criterion(m, full(t, y, args).reshape(shape), jnp) - steady_tol
 
-            event = diffrax.Event(distance, direction=False, root_finder=optx.Bisection(
-                rtol=EVENT_RTOL, atol=EVENT_RTOL * steady_tol, flip=True))
+            event = diffrax.Event(distance, direction=False, root_finder=event_root_finder(steady_tol))
         sol = diffrax.diffeqsolve(
             terms, solver, t0=0.0, t1=t_end, dt0=initial_step(full, y0, t_end, rtol, atol), y0=y0,
             saveat=diffrax.SaveAt(ts=ts, t1=True), stepsize_controller=controller,
