@@ -71,3 +71,12 @@ def test_conservative_transfer_keeps_volumes():
 def test_bad_input(refine, options, message):
     with pytest.raises(ValueError, match=message):
         pm.convergence(SHORT, refine, **options)
+
+
+def test_a_failed_level_is_a_solver_error_naming_the_level():
+    scene = pm.Scene.builtin("paper-fig2").replace(nz=10, ns=4, t_end=0.5, outputs=None)
+    with pytest.raises(pm.SolverError, match=r"convergence level refine\.nz = 10: .*max_steps = 3") as info:
+        pm.convergence(scene, {"nz": [10, 20]}, method="tvd", max_steps=3)
+    error = info.value
+    assert error.method == "tvd" and error.t_reached == 0.0 and error.stats["steps"] == 0
+    assert "raise max_steps" in error.suggestion

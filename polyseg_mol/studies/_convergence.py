@@ -21,6 +21,7 @@ conservative transfer of :mod:`._transfer`.  Between levels refined by
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,7 +30,7 @@ from ..exact._error import check_norm, largest_norm
 from ..exact._steady import check_steady
 from ..integrators import get_integrator
 from ._protocol import Study
-from ._sweep import sweep
+from ._sweep import STAT_NAMES, sweep
 from ._transfer import coarsen
 
 REFINE = {"nz": "grid.nz", "ns": "sizes.ns", "cfl": "cfl", "rtol": "rtol"}
@@ -37,6 +38,10 @@ REFINE = {"nz": "grid.nz", "ns": "sizes.ns", "cfl": "cfl", "rtol": "rtol"}
 DECREASING = ("cfl", "rtol")
 FIELDS = ("phi", "sbar")
 ASYMPTOTIC = 0.15
+_COUNTS = ("steps", "rejected_steps", "rhs_evals", "jac_evals", "linear_solves")
+#: a SolverError's message: the time reached, the reason (with its cause) and the suggestion
+_SOLVER_MESSAGE = re.compile(r"method '[^']*' failed at t = (?P<t>[-+0-9.eE]+|nan|inf): (?P<reason>.*?)"
+                             r"\. \[[^\]]*\]\. Suggestion: (?P<suggestion>.*)", re.DOTALL)
 
 
 @dataclass
@@ -115,8 +120,9 @@ def convergence(scene, refine, *, method="tvd", quantity="phi", norm="l1", refer
     ValueError
         Bad input, before any work; or, against an exact steady state, a
         level that is not steady (its steady criterion, where and the threshold).
-    RuntimeError
-        A level failed.
+    polyseg_mol.SolverError
+        A level failed: the error names the level and carries the solver's
+        message (its ``reason``), the time it reached and its statistics.
     """
     import pandas as pd
 
@@ -137,9 +143,7 @@ def convergence(scene, refine, *, method="tvd", quantity="phi", norm="l1", refer
     outputs = {"phi": "phi", "t": "t"} if quantity in FIELDS else {"q": quantity}
     ds = sweep(scene, vary, method=method, outputs=outputs, zip=True, workers=workers, scheduler=scheduler,
                progress=progress, **solve_options)
-    bad = [str(m) for m, s in zip(ds.message.values, ds.status.values, strict=True) if s != "ok"]
-    if bad:
-        raise RuntimeError(f"convergence: a level failed: {bad[0]}")
+    _check_levels_ran(ds, key, levels, method)
     if quantity in FIELDS and getattr(reference, "steady", False):
         _check_levels_steady(scene, ds, key, levels, times, solve_options.get("steady_tol"))
     values = _values(scene, ds, key, levels, quantity, None if times is None else list(times))
@@ -184,6 +188,26 @@ def _check_levels(key, levels, method):
                 declared["atol"].validate(v / 100, method)
     except ValueError as exc:
         raise ValueError(f"refine.{key}: {exc}") from None
+
+
+def _check_levels_ran(ds, key, levels, method):
+    """Raise a SolverError naming the first level that did not run, with the solver's own message."""
+    from ..errors import SolverError
+
+    for k, level in enumerate(levels):
+        status = str(ds.status.values[k])
+        if status == "ok":
+            continue
+        message = str(ds.message.values[k])
+        parsed = _SOLVER_MESSAGE.fullmatch(message)
+        reached, reason, suggestion = (float(parsed["t"]), parsed["reason"], parsed["suggestion"]) if parsed else (
+            math.nan, f"{status}: {message}", f"run refine.{key} = {level} alone with solve() to see the failure")
+        stats = {}
+        for name in STAT_NAMES:
+            value = float(ds[name].values[k]) if name in ds else math.nan
+            if math.isfinite(value):
+                stats[name] = int(value) if name in _COUNTS else value
+        raise SolverError(method, reached, stats, f"convergence level refine.{key} = {level}: {reason}", suggestion)
 
 
 def _check_levels_steady(scene, ds, key, levels, times, steady_tol):
