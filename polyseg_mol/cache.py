@@ -12,7 +12,11 @@ Where it lives, first match wins:
 1. :func:`configure` called in this process;
 2. the environment variable ``POLYSEG_CACHE_DIR``: a directory, or ``off``
    (also ``0``, ``false``, ``none`` or empty) to turn the cache off;
-3. ``$XDG_CACHE_HOME/polyseg_mol/jax``, else ``~/.cache/polyseg_mol/jax``.
+3. ``jax`` in the user cache directory of the platform,
+   ``platformdirs.user_cache_dir("polyseg_mol")``: on Linux
+   ``$XDG_CACHE_HOME/polyseg_mol/jax``, else ``~/.cache/polyseg_mol/jax``; on
+   macOS ``~/Library/Caches/polyseg_mol/jax``; on Windows under
+   ``%LOCALAPPDATA%``.
 
 A directory given to :func:`configure` (or ``--cache-dir``) that cannot be
 created or written is a ``ValueError`` at once.  One that comes from the
@@ -51,8 +55,9 @@ _warned: set = set()  # unusable directories already warned about in this proces
 
 
 def _default() -> str:
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return os.path.join(base, "polyseg_mol", "jax")
+    import platformdirs  # here, not when the package is imported: asked once JAX is set up
+
+    return os.path.join(platformdirs.user_cache_dir("polyseg_mol"), "jax")
 
 
 def directory() -> str | None:

@@ -39,11 +39,19 @@ def test_the_listing_commands_load_nothing_heavy(argv):
     assert _loaded_after(code) == []
 
 
-def test_cache_location_follows_the_environment(monkeypatch, tmp_path):
+def test_cache_location_follows_the_platform_and_the_environment(monkeypatch, tmp_path):
+    import platformdirs
+
     monkeypatch.setattr(cache, "_configured", [])
     monkeypatch.delenv(cache.ENV, raising=False)
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
-    assert cache.directory() == str(tmp_path / "xdg" / "polyseg_mol" / "jax")
+    if sys.platform.startswith("linux"):  # platformdirs' answer there: XDG_CACHE_HOME
+        monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+        assert cache.directory() == str(tmp_path / "xdg" / "polyseg_mol" / "jax")
+    asked = []
+    monkeypatch.setattr(platformdirs, "user_cache_dir",
+                        lambda *args, **kw: asked.append(args) or str(tmp_path / "Library" / "Caches" / args[0]))
+    assert cache.directory() == str(tmp_path / "Library" / "Caches" / "polyseg_mol" / "jax")  # e.g. macOS
+    assert asked == [("polyseg_mol",)]
     monkeypatch.setenv(cache.ENV, str(tmp_path / "mine"))
     assert cache.directory() == str(tmp_path / "mine")
     for off in ("off", "0", "False", "none", ""):
