@@ -173,3 +173,21 @@ def test_dask_local_cluster_gives_the_same_numbers_and_contains_a_crash(in_proce
     assert without_timing(ds).identical(without_timing(in_process))
     crashed = pm.sweep(BI, {"grid.nz": [8]}, outputs={"x": crash}, scheduler="local", workers=1)
     assert crashed.status.values.tolist() == ["crashed"]
+
+
+def test_without_the_dask_extra_sweeps_run_and_a_scheduler_names_the_extra(monkeypatch, tmp_path, capsys):
+    from polyseg_mol.cli import main
+
+    monkeypatch.setitem(sys.modules, "dask", None)  # as if not installed: importing it raises ImportError
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    scene = BI.replace(nz=6, t_end=0.2)
+    ds = pm.sweep(scene, {"physics.C": [0.5, 1.0]}, outputs=["t_final"], workers=0, store=tmp_path / "s")
+    assert (ds.status == "ok").all()
+    extra = re.escape("install the extra: pip install 'polyseg_mol[dask]'")
+    with pytest.raises(ValueError, match=r"scheduler: running on dask needs dask and distributed, .*" + extra):
+        pm.sweep(scene, {"physics.C": [0.5]}, scheduler="local", store=tmp_path / "d")
+    assert not (tmp_path / "d").exists()  # refused before any work
+    assert main(["sweep", "fig4b", "--set", "grid.nz=6", "--vary", "physics.C=[1.0]", "--scheduler", "local",
+                 "--out", str(tmp_path / "d.nc")]) == 2
+    assert "pip install 'polyseg_mol[dask]'" in capsys.readouterr().err
+    assert not (tmp_path / "d.nc").exists()

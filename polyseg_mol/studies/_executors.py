@@ -198,8 +198,8 @@ class Dask:
         self.timeout = math.inf if timeout is None else float(timeout)
 
     def _client(self):
-        import dask
-        from distributed import Client, LocalCluster
+        dask, distributed = dask_modules()
+        Client, LocalCluster = distributed.Client, distributed.LocalCluster
 
         dask.config.set({"distributed.scheduler.allowed-failures": 0})
         if self.scheduler == "local":
@@ -248,6 +248,24 @@ class Dask:
             return failed("error", f"{type(exc).__name__}: {exc}", elapsed)
 
 
+DASK_EXTRA = "pip install 'polyseg_mol[dask]'"
+
+
+def dask_modules():
+    """``(dask, distributed)``; without them a ValueError naming the extra that installs them.
+
+    dask and distributed are the optional extra ``polyseg_mol[dask]``: only
+    ``scheduler=`` needs them, so nothing else imports them.
+    """
+    try:
+        import dask
+        import distributed
+    except ImportError as exc:
+        raise ValueError(f"scheduler: running on dask needs dask and distributed, which are not installed "
+                         f"({exc}); install the extra: {DASK_EXTRA}") from exc
+    return dask, distributed
+
+
 def executor(workers=None, scheduler=None, timeout=None, fresh=False):
     """The executor for ``workers`` (0: in this process; None: one process per core) and ``scheduler``."""
     if fresh and (scheduler is not None or workers == 0):
@@ -255,6 +273,7 @@ def executor(workers=None, scheduler=None, timeout=None, fresh=False):
     if scheduler is not None:
         if not isinstance(scheduler, str) or not scheduler:
             raise ValueError(f"scheduler: 'local' or a dask scheduler address, got {scheduler!r}")
+        dask_modules()  # refused before any work when the extra is missing
         return Dask(scheduler, workers, timeout)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
         raise ValueError(f"workers: a number of worker processes >= 0, got {workers!r}")
