@@ -20,6 +20,7 @@ from ..errors import SceneError
 from ..model._limiters import LIMITERS
 from ..model._shear import PROFILES
 from ._composition import MIXTURES, Layer, composition, replace_changes
+from ._display import abbreviated, html_summary, number, text_summary
 from ._fields import (
     _BIN_FIELDS,
     _DOTTED,
@@ -230,6 +231,36 @@ class Scene:
         if self.outputs is None:
             return np.linspace(0.0, self.t_end, 51)
         return np.asarray(self.outputs, dtype=float)
+
+    # -- display ------------------------------------------------------------
+    def _summary(self) -> list[tuple[str, str]]:
+        """The rows of :meth:`__repr__` and :meth:`_repr_html_`."""
+        if self.sizes is not None:
+            sizes = f"sizes {abbreviated(self.sizes)}"
+        else:
+            sizes = f"{self.ns} bins on [{number(self.s_min)}, {number(self.s_max)}]"
+        mixture = self.mixture
+        if self.manufactured is not None:
+            mixture = f"manufactured solution {self.manufactured}"
+        elif self.layers is not None:
+            mixture += f" ({len(self.layers)} layer{'s' if len(self.layers) != 1 else ''})"
+        physics = f"C {number(self.C)}, D {number(self.D)}, shear {self.shear}"
+        if self.density is not None:
+            physics += f", density {abbreviated(self.density)}"
+        if self.terms:
+            physics += f", terms {', '.join(name for name, _ in self.terms)}"
+        outputs = self.output_times
+        return [("grid", f"nz {self.nz} x ns {self.n_sizes}; {sizes}"), ("mixture", mixture), ("physics", physics),
+                ("time", f"t_end {number(self.t_end)}, {len(outputs)} outputs ({abbreviated(outputs)})"),
+                ("numerics", f"limiter {self.limiter}, flux {self.flux}")]
+
+    def __repr__(self) -> str:
+        """A few lines: name, grid, sizes, mixture kind, physics, end time and outputs, numerics."""
+        return text_summary(f"Scene {self.name!r}", self._summary())
+
+    def _repr_html_(self) -> str:
+        """The summary of :meth:`__repr__` as a small HTML table, for notebooks."""
+        return html_summary(f"Scene {self.name!r}", self._summary())
 
     # -- construction -------------------------------------------------------
     def replace(self, **changes) -> Scene:
