@@ -69,6 +69,77 @@ def test_validity_ends_when_a_wave_reaches_a_wall():
     assert exact.riemann(two_states(1.0, 0.0)).valid_until == math.inf  # segregated: a standing shock
 
 
+def hand_flux(u, C, sa=0.5, sb=1.0):
+    """Eq. 3.2's flux of the fines under uniform shear, written out here apart from the package."""
+    return C * (sa - sb) * u * (1 - u) / (sb + (sa - sb) * u)
+
+
+class WithoutC(exact._riemann.RiemannSolution):
+    """The exact solution with C dropped from its flux, speeds and fan (C read as 1): what the tests at
+    C != 1 must catch."""
+
+    C = property(lambda self: 1.0, lambda self, value: None)
+
+
+def fan_edges_at(C):
+    """Fines below coarse at C: the fan's edges are the hand flux's slopes at 0 and 1."""
+    R = exact.riemann(two_states(0.0, 1.0, C=C))
+    h = 1e-6
+    slopes = [(hand_flux(u + h, C) - hand_flux(u - h, C)) / (2 * h) for u in (0.0, 1.0)]
+    assert R.waves == pytest.approx(slopes, rel=1e-6)
+
+
+def fan_runs_converge_at(C, nz=(100, 200)):
+    """tvd-ssprk3 runs converge at first order to the fan's exact cell averages (pure states at the
+    walls: no wave starts there)."""
+    t = 0.4 / C  # the waves travel C-independent distances; the fastest reaches z = 0.9
+    l1 = []
+    for n in nz:
+        scene = two_states(0.0, 1.0, nz=n, C=C, t_end=t, outputs=[0.0, t])
+        l1.append(exact.error(exact.riemann(scene), pm.solve(scene, "tvd-ssprk3"), times=[t]).l1)
+    assert l1[-1] < 0.005 and 1.7 < l1[0] / l1[1] < 2.3, l1  # measured 0.0042 and 0.0021
+
+
+def shock_speed_at(C):
+    """A mixture of 0.8 fines below 0.3: a shock at the hand flux's Rankine-Hugoniot speed."""
+    (speed,) = exact.riemann(two_states(0.8, 0.3, C=C)).waves
+    assert speed == pytest.approx((hand_flux(0.8, C) - hand_flux(0.3, C)) / (0.8 - 0.3), rel=1e-12)
+
+
+def shock_run_agrees_at(C, nz=200):
+    """The shock of 0.8 below 0.3 in a tvd-ssprk3 run and in the exact solution.  The walls start waves
+    at once (their states are not pure), so the two are compared through the fines' volume in a window
+    the walls' waves have not reached at t = 0.5 / C (the bottom one moves up at 2 C / 3, the top one
+    down at 0.41 C): the solver is conservative, so that volume places the shock to round-off however
+    the scheme smears it."""
+    t = 0.5 / C
+    scene = two_states(0.8, 0.3, nz=nz, C=C, t_end=t, outputs=[0.0, t])
+    run = pm.solve(scene, "tvd-ssprk3").phi[-1][:, 0]
+    window = slice(int(0.375 * nz), int(0.75 * nz))
+    volume = run[window].sum() / nz
+    assert exact.riemann(scene).cell_averages(nz, t)[window, 0].sum() / nz == pytest.approx(volume, abs=1e-9)
+    # the shock moved by speed t (C-independent), which the window's volume shows: 0.8 below, 0.3 above
+    moved = (volume + 0.8 * 0.375 - 0.3 * 0.75) / (0.8 - 0.3) - 0.5
+    assert moved == pytest.approx(t * (hand_flux(0.8, C) - hand_flux(0.3, C)) / (0.8 - 0.3), abs=1e-9)
+
+
+CHECKS_AT_C = [fan_edges_at, fan_runs_converge_at, shock_speed_at, shock_run_agrees_at]
+
+
+@pytest.mark.parametrize("C", [0.3, 2.5])
+def test_riemann_at_other_C_against_the_hand_flux_and_runs(C):
+    for check in CHECKS_AT_C:
+        check(C)
+
+
+@pytest.mark.parametrize("check", CHECKS_AT_C)
+def test_each_check_at_other_C_catches_C_dropped_from_the_exact_solution(check, monkeypatch):
+    monkeypatch.setattr(exact._riemann, "RiemannSolution", WithoutC)
+    for C in (0.3, 2.5):
+        with pytest.raises((AssertionError, ValueError)):  # ValueError: a run's time past its validity
+            check(C)
+
+
 @pytest.mark.parametrize("change, message", [({"shear": "bagnold"}, "shear"), ({"D": 0.01}, "physics.D"),
                                              ({"density": (1.0, 2.0)}, "density")])
 def test_riemann_refuses_other_problems(change, message):
