@@ -9,6 +9,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from .io._datasets import DatasetParts
+from .io._netcdf import CONVENTIONS, package_version
 from .model._diagnostics import steady_criterion
 from .model._model import Model
 from .problem._display import abbreviated, html_summary, number, text_summary
@@ -212,13 +213,21 @@ class Result:
     def to_dataset(self):
         """The result as an ``xarray.Dataset`` with coordinates t, z, s (what :meth:`save` writes).
 
-        Variables ``phi``, ``sbar``, ``shear_rate``, ``velocity``, ``mass``,
-        ``partition_error``, ``mass_error``; coordinate ``weight`` on ``s``;
-        attributes ``method``, ``backend``, the scene as TOML
-        (``scene_toml``), ``options`` and ``compile_times`` as JSON, the
-        statistics as ``stats_*`` (``"n/a"`` where a method has none),
-        ``t_steady`` and ``closest_steady`` where the run has them.
-        :meth:`from_dataset` reads it back.
+        It follows the CF conventions (1.10; global ``Conventions``): every
+        variable has a short ``long_name``, ``units`` (``"1"``: the model is
+        nondimensional) and a ``comment`` with its definition and scale; ``z``
+        has ``axis = "Z"`` and ``positive = "up"``.  Variables ``phi``,
+        ``sbar``, ``shear_rate``, ``velocity``, ``mass``, ``partition_error``,
+        ``mass_error`` and ``steady_criterion`` (the paper's criterion at each
+        output); coordinate ``weight`` on ``s``; attributes ``method``,
+        ``backend``, ``scene_name``, the scene as TOML (``scene_toml``),
+        ``options`` and ``compile_times`` as JSON, the statistics as
+        ``stats_*`` (NaN for one the method does not count, which
+        :meth:`from_dataset` reads back as None), :attr:`invariants` as
+        ``invariant_*``, ``t_steady`` and ``closest_steady`` where the run has
+        them, and ``polyseg_mol_version``.  A saved file also has ``history``
+        and ``date_created`` (when it was written).  :meth:`from_dataset`
+        reads it back.
         """
         return self._dataset_parts().to_xarray()
 
@@ -230,27 +239,32 @@ class Result:
         """:meth:`to_dataset` as :class:`~polyseg_mol.io.DatasetParts`, built without xarray."""
         dims = {"phi": ("t", "z", "s"), "sbar": ("t", "z"), "shear_rate": ("t", "z"),
                 "velocity": ("t", "z"), "mass": ("t", "s"), "partition_error": ("t",),
-                "mass_error": ("t",)}
-        meta = {
-            "phi": ("1", "grainsize distribution, density in s (volume fraction = phi * weight)"),
-            "sbar": ("1", "mean grainsize sum_j phi_j w_j s_j, in units of the largest grain"),
-            "shear_rate": ("1", f"shear rate ({self.model.shear} profile), in units of sqrt(g/H)"),
-            "velocity": ("1", "downslope velocity int_0^z shear_rate dz, in units of sqrt(gH)"),
-            "mass": ("1", "volume of each size class over the depth"),
-            "partition_error": ("1", "max over z of |sum_j phi_j w_j - 1|"),
-            "mass_error": ("1", "largest relative change of a size class's volume since t = 0"),
+                "mass_error": ("t",), "steady_criterion": ("t",)}
+        meta = {  # long_name, comment
+            "phi": ("grainsize distribution", "a density in s: volume fraction = phi * weight"),
+            "sbar": ("mean grainsize", "sum_j phi_j w_j s_j, in units of the largest grain"),
+            "shear_rate": ("shear rate", f"{self.model.shear.name} profile, in units of sqrt(g/H)"),
+            "velocity": ("downslope velocity", "int_0^z shear_rate dz, in units of sqrt(gH)"),
+            "mass": ("volume of size class", "volume of each size class over the depth, in units of H"),
+            "partition_error": ("partition of unity error", "max over z of |sum_j phi_j w_j - 1|"),
+            "mass_error": ("relative volume change", "largest relative change of a size class's volume since t = 0"),
+            "steady_criterion": ("steady criterion", "int int |dphi/dt| dz ds, from the right-hand side"),
         }
         data = {}
         for name, d in dims.items():
-            units, long_name = meta[name]
-            data[name] = (d, getattr(self, name), {"units": units, "long_name": long_name})
+            long_name, comment = meta[name]
+            data[name] = (d, getattr(self, name), {"long_name": long_name, "units": "1", "comment": comment})
         coords = {
-            "t": ("t", self.t, {"units": "1", "long_name": "time in units of sqrt(H/g)"}),
-            "z": ("z", self.z, {"units": "1", "long_name": "height of cell centre above the base, in units of H"}),
-            "s": ("s", self.s, {"units": "1", "long_name": "grainsize in units of the largest grain"}),
-            "weight": ("s", self.weights, {"units": "1", "long_name": "quadrature weight of each size class"}),
+            "t": ("t", self.t, {"long_name": "time", "units": "1", "comment": "in units of sqrt(H/g)"}),
+            "z": ("z", self.z, {"long_name": "height above the base", "units": "1", "axis": "Z",
+                                "positive": "up", "comment": "cell centres, in units of the flow depth H"}),
+            "s": ("s", self.s, {"long_name": "grainsize", "units": "1", "comment": "in units of the largest grain"}),
+            "weight": ("s", self.weights, {"long_name": "quadrature weight", "units": "1",
+                                           "comment": "ds of each size class for bins, 1 for discrete sizes"}),
         }
-        attrs = {"method": self.method, "backend": self.backend, "shear": self.model.shear.name,
+        attrs = {"Conventions": CONVENTIONS, "polyseg_mol_version": package_version(),
+                 "title": f"{self.scene.name} solved by {self.method}", "method": self.method,
+                 "backend": self.backend, "shear": self.model.shear.name,
                  "scene_name": self.scene.name, "scene_toml": self.scene.to_toml(), "source": "polyseg_mol"}
         attrs["options"] = json.dumps(self.options, default=_plain)
         attrs["compile_times"] = json.dumps(self.compile_times or {}, default=_plain)
@@ -258,7 +272,8 @@ class Result:
             attrs["t_steady"] = self.t_steady
         if self.closest_steady is not None:
             attrs["closest_steady"] = [float(v) for v in self.closest_steady]
-        attrs.update({f"stats_{k}": ("n/a" if v is None else v) for k, v in self.stats.items()})
+        attrs.update({f"stats_{k}": (math.nan if v is None else v) for k, v in self.stats.items()})
+        attrs.update({f"invariant_{k}": v for k, v in self.invariants.items()})
         return DatasetParts(data, coords, attrs)
 
     def save(self, path):
@@ -381,9 +396,12 @@ def _plain(value):
 
 
 def _attr(value):
-    """A stored statistic as ``solve`` gives it: ``"n/a"`` as None, numpy numbers as int or float."""
+    """A stored statistic as ``solve`` gives it: NaN (``"n/a"`` in older files) as None, numpy numbers as
+    int or float."""
     if isinstance(value, str):
         return None if value == "n/a" else value
+    if isinstance(value, (float, np.floating)) and math.isnan(value):
+        return None
     if isinstance(value, np.integer):
         return int(value)
     if isinstance(value, np.floating):

@@ -190,8 +190,8 @@ def test_netcdf_round_trip(which, request, tmp_path):
     assert ds.attrs["method"] == r.method
     assert ds.attrs["scene_name"] == r.scene.name
     assert Scene.from_dict(tomllib.loads(ds.attrs["scene_toml"])) == r.scene
-    for key, value in r.stats.items():
-        assert ds.attrs[f"stats_{key}"] == value
+    for key, value in r.stats.items():  # a statistic the method does not count is NaN, not a string
+        assert np.isnan(ds.attrs[f"stats_{key}"]) if value is None else ds.attrs[f"stats_{key}"] == value
     if r.t_steady is not None:
         assert ds.attrs["t_steady"] == r.t_steady
     assert ds["phi"].attrs["long_name"]
@@ -205,14 +205,17 @@ def test_netcdf_is_the_file_xarray_writes(which, request, tmp_path):
     r = request.getfixturevalue(which)
     ours, theirs = r.to_netcdf(tmp_path / "ours.nc"), tmp_path / "theirs.nc"
     r.to_xarray().to_netcdf(theirs)
+    written = ("date_created", "history")  # when and by what the file was written: ours only
     with xr.open_dataset(ours) as a, xr.open_dataset(theirs) as b:
+        assert all(k in a.attrs and k not in b.attrs for k in written)
+        a.attrs = {k: v for k, v in a.attrs.items() if k not in written}
         assert a.identical(b) and a.identical(r.to_xarray())
     with netCDF4.Dataset(ours) as a, netCDF4.Dataset(theirs) as b:
         assert a.data_model == b.data_model and list(a.dimensions) == list(b.dimensions)
         assert list(a.variables) == list(b.variables)
 
         def attrs(obj):
-            return [(k, repr(obj.getncattr(k))) for k in obj.ncattrs()]
+            return [(k, repr(obj.getncattr(k))) for k in obj.ncattrs() if k not in written]
 
         assert attrs(a) == attrs(b)
         for name in a.variables:

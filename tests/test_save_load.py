@@ -6,6 +6,7 @@ import dataclasses
 import json
 import os
 import pickle
+import re
 
 import numpy as np
 import pandas as pd
@@ -126,6 +127,37 @@ def test_load_refuses_what_is_no_run(runs, tmp_path):
     ds.attrs["scene_toml"] = SMALL.replace(nz=9).to_toml()
     with pytest.raises(ValueError, match=r"phi: expected dimensions \(t, z, s\) of shape \(3, 9, 3\)"):
         pm.Result.from_dataset(ds)
+
+
+def test_a_saved_run_follows_cf_and_holds_its_criterion_and_invariants(runs, tmp_path):
+    """xarray.open_dataset shows the CF-1.10 attributes; no numeric attribute is a string; the steady
+    criterion per output and the invariants are stored, and load reads the file back equal."""
+    r = runs["cvode"]  # it counts no linear_solves: stored NaN, read back None
+    path = r.save(tmp_path / "run.nc")
+    with xr.open_dataset(path) as ds:
+        ds.load()
+    assert ds.attrs["Conventions"] == "CF-1.10" and ds.attrs["polyseg_mol_version"] == pm.__version__
+    created = ds.attrs["date_created"]
+    assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ", created)
+    assert ds.attrs["history"].startswith(f"{created} polyseg_mol {pm.__version__}")
+    assert ds.z.attrs["axis"] == "Z" and ds.z.attrs["positive"] == "up"
+    for name in (*ds.data_vars, *ds.coords):
+        assert ds[name].attrs["long_name"] and ds[name].attrs["units"] == "1", name
+    assert not [k for k, v in ds.attrs.items() if k.startswith(("stats_", "invariant_")) and isinstance(v, str)]
+    assert np.isnan(ds.attrs["stats_linear_solves"])
+    np.testing.assert_array_equal(ds["steady_criterion"].values, r.steady_criterion)
+    assert {k: ds.attrs[f"invariant_{k}"] for k in r.invariants} == r.invariants
+    back = pm.load(path)
+    assert back == r and back.stats["linear_solves"] is None and back.invariants == r.invariants
+
+
+def test_a_file_with_n_a_statistics_still_loads(runs, tmp_path):
+    """Files written before statistics were stored as NaN said "n/a"; they read back as None."""
+    r = runs["cvode"]
+    ds = r.to_dataset()
+    ds.attrs["stats_linear_solves"] = "n/a"
+    ds.to_netcdf(tmp_path / "old.nc")
+    assert pm.load(tmp_path / "old.nc") == r
 
 
 def test_a_file_without_the_newer_attributes_still_loads(runs, tmp_path):

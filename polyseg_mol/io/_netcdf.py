@@ -9,13 +9,51 @@ share its dimensions), which ``xarray.open_dataset`` reads back as the
 identical dataset; :func:`read` reads such a file back the same way.  An
 ``xarray.Dataset`` or a ``pandas.DataFrame`` (a study's table) is written
 by xarray.
+
+Every file follows the CF conventions, version 1.10: the global attributes
+``Conventions``, ``polyseg_mol_version``, ``source`` (what made the data),
+``date_created`` (when the file was written, ISO 8601 in UTC) and
+``history`` (that time and what wrote the file) are added where the dataset
+does not set them (:func:`provenance`).
 """
 
 from __future__ import annotations
 
+import datetime
+import functools
+
 import numpy as np
 
 from ._datasets import DatasetParts
+
+CONVENTIONS = "CF-1.10"
+
+
+@functools.cache
+def package_version() -> str:
+    """The installed polyseg_mol's version (read from its metadata, not from the package root)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("polyseg_mol")
+    except PackageNotFoundError:  # run from a source tree that was never installed
+        return "unknown"
+
+
+def provenance(attrs: dict) -> dict:
+    """``attrs`` with the CF global attributes added where it lacks them.
+
+    ``history`` gains a line ``<date_created> polyseg_mol <version>: written
+    (<source>)`` in front of any history ``attrs`` already has, as CF asks.
+    """
+    created = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+    version = package_version()
+    out = {"Conventions": CONVENTIONS, "polyseg_mol_version": version, **attrs}
+    out.setdefault("source", "polyseg_mol")
+    out.setdefault("date_created", created)
+    line = f"{created} polyseg_mol {version}: written ({out['source']})"
+    out["history"] = line if not attrs.get("history") else f"{line}\n{attrs['history']}"
+    return out
 
 
 def write(path, data: dict, coords: dict, attrs: dict) -> None:
@@ -40,7 +78,7 @@ def write(path, data: dict, coords: dict, attrs: dict) -> None:
             linked = [c for c in aux if name in data and set(coords[c][0]) <= set(dims)]
             var.setncatts({**var_attrs, **({"coordinates": " ".join(linked)} if linked else {})})
             var[...] = values
-        nc.setncatts(attrs)
+        nc.setncatts(provenance(attrs))
 
 
 def write_dataset(path, dataset) -> None:
@@ -51,18 +89,23 @@ def write_dataset(path, dataset) -> None:
     path : str or os.PathLike
     dataset : DatasetParts, xarray.Dataset or pandas.DataFrame
         :class:`~._datasets.DatasetParts` are written without importing
-        xarray; a DataFrame becomes a dataset over its index first.
+        xarray; a DataFrame becomes a dataset over its index first.  The
+        file's global attributes gain the CF ones (:func:`provenance`).
     """
     if isinstance(dataset, DatasetParts):
         write(path, dataset.data, dataset.coords, dataset.attrs)
         return
-    if hasattr(dataset, "to_dataframe"):  # an xarray.Dataset
+    if hasattr(dataset, "to_dataframe"):  # an xarray.Dataset (a copy takes the attributes, not the caller's)
+        dataset = dataset.copy()
+        dataset.attrs = provenance(dataset.attrs)
         dataset.to_netcdf(path)
         return
     if hasattr(dataset, "to_csv"):  # a pandas.DataFrame
         import xarray as xr
 
-        xr.Dataset.from_dataframe(dataset).to_netcdf(path)
+        dataset = xr.Dataset.from_dataframe(dataset)
+        dataset.attrs = provenance(dataset.attrs)
+        dataset.to_netcdf(path)
         return
     raise ValueError(f"netCDF: cannot write a {type(dataset).__name__}; give DatasetParts, an xarray.Dataset "
                      "or a pandas.DataFrame")
