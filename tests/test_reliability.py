@@ -9,7 +9,9 @@ import subprocess
 import sys
 import textwrap
 import time
+import warnings
 
+import numpy as np
 import pytest
 
 import polyseg_mol as pm
@@ -288,3 +290,76 @@ def test_the_implicit_negativity_bound_scales_with_atol():
     loose, tight = (pm.solve(scene, "cvode", atol=atol).invariants["min_phi_relative"] for atol in (1e-9, 1e-12))
     assert -250e-9 <= loose < -1e-10  # measured -1.6e-8
     assert -250e-12 <= tight and tight > 100 * loose  # measured -8.6e-12
+
+
+def _failing_splu(monkeypatch, after, overflows, fail=True):
+    """scipy's BDF factorises with SuperLU; from the factorisation ``after`` on, this one overflows
+    ``overflows`` times (numpy's RuntimeWarnings, as a Jacobian that blew up gives) and, with ``fail``,
+    raises SuperLU's own RuntimeError, as scipy-bdf did on the layered-sharp scene of issue 19."""
+    import scipy.integrate._ivp.bdf as bdf
+
+    real, calls = bdf.splu, []
+
+    def splu(a):
+        calls.append(1)
+        if len(calls) >= after:
+            for _ in range(overflows):
+                np.multiply(np.array(1e308), 10.0)
+            if fail:
+                raise RuntimeError("Factor is exactly singular")
+        return real(a)
+
+    monkeypatch.setattr(bdf, "splu", splu)
+
+
+def test_an_exception_inside_a_scipy_step_is_a_solver_error_without_a_flood_of_warnings(monkeypatch):
+    """A bare RuntimeError after hundreds of RuntimeWarnings became one SolverError naming the back
+    end's error, its likely cause and the count of floating-point errors; no warning reaches the caller."""
+    _failing_splu(monkeypatch, after=3, overflows=200)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with pytest.raises(pm.SolverError, match=r"scipy's BDF raised RuntimeError: Factor is exactly singular "
+                                                 r"\(after 200 floating-point errors \(overflow 200\) inside the run\)"
+                           ) as info:
+            pm.solve(SMALL, "scipy-bdf")
+    assert not caught, [str(w.message) for w in caught]
+    err = info.value
+    assert 0 < err.t_reached < SMALL.t_end and err.stats["jac_evals"] >= 1
+    assert err.cause.startswith("the Newton matrix could not be factorised")
+    assert isinstance(err.__cause__, RuntimeError)  # the back end's exception is kept for a traceback
+
+
+def test_floating_point_errors_of_a_finished_run_are_one_warning(monkeypatch):
+    _failing_splu(monkeypatch, after=2, overflows=50, fail=False)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        r = pm.solve(SMALL, "scipy-bdf")
+    assert r.t[-1] == SMALL.t_end
+    assert [w.category for w in caught] == [RuntimeWarning], [str(w.message) for w in caught]
+    message = str(caught[0].message)
+    assert message.startswith("method 'scipy-bdf': ") and "floating-point errors (overflow " in message
+    assert caught[0].filename == __file__  # it points at the caller's solve
+
+
+#: issue 19's scene: three sizes in four sharp layers, no diffusion
+LAYERED_SHARP = pm.Scene(name="layered-sharp", nz=40, sizes=(0.3, 0.6, 1.0), mixture="layered",
+                         layers=[{"top": 0.25, "fractions": [0, 0, 1]}, {"top": 0.5, "fractions": [0, 1, 0]},
+                                 {"top": 0.75, "fractions": [1, 0, 0]}, {"top": 1.0, "fractions": [0, 0, 1]}],
+                         C=1.0, D=0.0, t_end=10.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method, fails", [("scipy-bdf", "singular"), ("scipy-radau", "singular"),
+                                           ("cvode", None), ("ida", "stagnated")])
+def test_the_layered_sharp_scene_fails_as_a_solver_error_with_at_most_one_warning(method, fails):
+    """scipy's finite-difference Jacobian overflows near t = 0.1 (SuperLU then finds the Newton matrix
+    singular), ida stagnates there, cvode finishes (measured)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            r = pm.solve(LAYERED_SHARP, method)
+        except pm.SolverError as exc:
+            assert fails is not None and fails in str(exc), str(exc)
+        else:
+            assert fails is None and r.t[-1] == LAYERED_SHARP.t_end
+    assert len([w for w in caught if issubclass(w.category, RuntimeWarning)]) <= 1, [str(w.message) for w in caught]

@@ -51,17 +51,21 @@ def likely_cause(kind: str, stepper) -> str:
     """Why a failure of ``kind`` happened to ``stepper``'s run, in one sentence.
 
     ``kind`` is one of ``error_test``, ``convergence``, ``stagnation``,
-    ``nonfinite``, ``explicit_cost``, ``steps``.
+    ``singular``, ``nonfinite``, ``explicit_cost``, ``steps``, ``backend``.
     """
     culprits = _culprits(stepper, newton=uses_newton(stepper))
     base = {
         "error_test": "the local error cannot be brought within tolerance: a front too sharp for the step",
         "convergence": "Newton's iteration does not converge: the Jacobian misleads it at this step",
         "stagnation": "stiffness or a non-smooth right-hand side holds the error control at steps far below t",
+        "singular": ("the Newton matrix could not be factorised: its finite-difference Jacobian broke down "
+                     "(scipy widens a difference increment where the RHS does not respond to it, until the "
+                     "perturbed state overflows)"),
         "nonfinite": ("an unstable step: cfl beyond the limiter's bound, or an implicit step outside the "
                       "physical range where the face means divide by a vanishing sbar"),
         "explicit_cost": ("the explicit step is bounded by the fastest segregation velocity and by diffusion "
                           "(dt <= cfl / (max|v| / dz + 2 D / dz^2)), whatever the accuracy needed"),
         "steps": "the run needs more steps than max_steps allows",
+        "backend": "the back end stopped with an error of its own (its message is the reason above)",
     }[kind]
     return "; ".join([base, *culprits])

@@ -10,6 +10,13 @@ that an adaptive method has not stagnated,
 reports progress, and turns every failure into a
 :class:`~polyseg_mol.SolverError` carrying the statistics.
 
+numpy's floating-point errors inside a run (overflow, invalid value, divide
+by zero: from the RHS at a state a failing step produced, or from a back
+end's difference quotients) are counted, not warned about one by one: a
+failed run names their count in its ``SolverError``, a finished run issues
+one ``RuntimeWarning`` with it.  The progress callback runs under the
+caller's own settings.
+
 Statistics (:data:`STAT_KEYS`): counts are exact or ``None`` where the
 method does not expose them; ``min_phi`` is the smallest volume fraction
 density at any step's end or output (below zero where a method lost
@@ -28,7 +35,8 @@ import importlib
 import math
 import sys
 import time
-from collections import deque
+import warnings
+from collections import Counter, deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -45,7 +53,7 @@ NONFINITE = dict(reason="the state became NaN or infinite",
                  suggestion="lower cfl or loosen rtol/atol, use a smooth limiter (vanalbada), or check the scene",
                  kind="nonfinite")
 
-NEWTON_KINDS = ("error_test", "convergence", "stagnation")  # failures an implicit method's fronts can cause
+NEWTON_KINDS = ("error_test", "convergence", "stagnation", "singular")  # what an implicit method's fronts cause
 STALL_WINDOW = 100  # steps of an adaptive method over which its progress is judged
 STALL_REL = 1e-6  # mean step, relative to t, below which a method that cannot finish has stagnated
 
@@ -72,8 +80,12 @@ class StepFailure(Exception):
         Steps taken in the failing call and not yet returned to the loop.
     kind : str, optional
         ``"error_test"``, ``"convergence"``, ``"stagnation"``,
-        ``"nonfinite"``, ``"explicit_cost"`` or ``"steps"``: the failure's
-        kind, from which the cause is inferred.
+        ``"singular"``, ``"nonfinite"``, ``"explicit_cost"``, ``"steps"`` or
+        ``"backend"`` (the back end raised an error of its own): the
+        failure's kind, from which the cause is inferred.
+
+    Raise it ``from`` the back end's exception, where there is one: the
+    ``SolverError`` keeps it as its ``__cause__``.
     """
 
     def __init__(self, reason, suggestion, t=None, steps=0, kind=None):
@@ -195,6 +207,46 @@ class Run:
             self.compile_times[label] = self.compile_times.get(label, 0.0) + spent
 
 
+class FloatingPointErrors:
+    """numpy's floating-point errors inside a run, counted by kind (``np.errstate`` calls it).
+
+    Attributes
+    ----------
+    counts : collections.Counter
+        ``"overflow"``, ``"invalid value"``, ``"divide by zero"`` -> count.
+    """
+
+    def __init__(self):
+        self.counts = Counter()
+
+    def __call__(self, kind, flag):
+        self.counts[kind] += 1
+
+    def counting(self):
+        """The ``np.errstate`` under which errors are counted here instead of warned about."""
+        return np.errstate(divide="call", over="call", invalid="call", call=self)
+
+    def summary(self) -> str | None:
+        """``"531 floating-point errors (overflow 412, invalid value 119)"``, or None where there were none."""
+        total = sum(self.counts.values())
+        if not total:
+            return None
+        kinds = ", ".join(f"{kind} {n}" for kind, n in self.counts.most_common())
+        return f"{total} floating-point error{'s' if total > 1 else ''} ({kinds})"
+
+
+def _callers_errstate(progress):
+    """``progress`` run under the numpy error settings of the caller, not of the counting run."""
+    if progress is None:
+        return None
+    settings, call = np.geterr(), np.geterrcall()
+
+    def report(t, dt):
+        with np.errstate(**settings, call=call):
+            progress(t, dt)
+    return report
+
+
 def _check_progress(recent, t_end, budget) -> None:
     """Fail when the last ``STALL_WINDOW`` steps have stagnated.
 
@@ -218,6 +270,18 @@ def _check_progress(recent, t_end, budget) -> None:
 
 def integrate(stepper, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -> RawSolution:
     """Integrate ``stepper`` from ``t = 0`` to ``t_end``; see the module docstring."""
+    errors = FloatingPointErrors()
+    progress = _callers_errstate(progress)
+    with errors.counting():
+        raw = _integrate(stepper, phi0, t_eval, t_end, steady_tol, progress, errors)
+    summary = errors.summary()
+    if summary:
+        warnings.warn(f"method {stepper.name!r}: {summary} inside the run, counted instead of shown one by one; "
+                      "the run finished and its state stayed finite", RuntimeWarning, stacklevel=4)
+    return raw
+
+
+def _integrate(stepper, phi0, t_eval, t_end, steady_tol, progress, errors) -> RawSolution:
     run = stepper.run = Run(stepper, progress)
     stepper.t, stepper.t_old, stepper.t_end = 0.0, 0.0, float(t_end)
     stats = run.stats
@@ -280,8 +344,10 @@ def integrate(stepper, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -
         hint = newton_hint(stepper) if failure.kind in NEWTON_KINDS else None
         suggestion = f"{hint}; or {failure.suggestion}" if hint else failure.suggestion
         step = (stepper.last_step() or last_step) if stats["steps"] else None
-        raise SolverError(stepper.name, float(t_fail), stats, failure.reason, suggestion,
-                          cause=cause, step=step) from None
+        summary = errors.summary()
+        reason = f"{failure.reason} (after {summary} inside the run)" if summary else failure.reason
+        raise SolverError(stepper.name, float(t_fail), stats, reason, suggestion,
+                          cause=cause, step=step) from failure.__cause__
     run.finish(start)
     return RawSolution(t=np.asarray(out_t, dtype=float), y=np.asarray(out_y).reshape(len(out_t), y0.size),
                        stats=stats, t_steady=t_steady, compile_times=run.compile_times,

@@ -4,7 +4,9 @@
 then groups columns for its finite differences); ``scipy-lsoda`` gets the
 bandwidths.  The RHS is the plain numpy one, counted at every call.  The
 integration loop drives scipy's ``OdeSolver`` one step at a time; outputs and
-the steady-state crossing come from each step's dense output.
+the steady-state crossing come from each step's dense output.  An exception
+from inside a step (:data:`BACKEND_ERRORS`) becomes a :class:`StepFailure`
+naming it, so that it reaches the caller as a ``SolverError``.
 """
 
 from __future__ import annotations
@@ -18,6 +20,10 @@ from ._backend import backend_option, resolve, rhs_function
 from ._base import Integrator
 from ._loop import StepFailure
 from ._options import max_steps, tolerances
+
+#: what scipy's steppers raise from inside a step: SuperLU's RuntimeError ("Factor is exactly
+#: singular"), LAPACK's LinAlgError (a ValueError), a ValueError on a non-finite matrix, ZeroDivisionError
+BACKEND_ERRORS = (RuntimeError, ValueError, ArithmeticError)
 
 
 class ScipyIntegrator(Integrator):
@@ -63,16 +69,34 @@ class ScipyIntegrator(Integrator):
         run.stats["rejected_steps"] = None  # not exposed by scipy's OdeSolver
 
     def advance(self, t_next, budget):
-        message = self.solver.step()
-        stats = self.run.stats
-        stats["jac_evals"] = self.solver.njev
-        stats["linear_solves"] = getattr(self.solver, "nlu", None)
+        try:
+            message = self.solver.step()
+        except BACKEND_ERRORS as exc:
+            self._count()
+            raise self._backend_failure(exc) from exc
+        self._count()
         if self.solver.status == "failed":
             raise StepFailure(message, "loosen rtol/atol or use a smooth limiter (vanalbada)",
                               t=float(self.solver.t), kind="error_test")
         self.t_old, self.t, self.y = float(self.solver.t_old), float(self.solver.t), self.solver.y
         self._dense = None
         return 1
+
+    def _count(self):
+        stats = self.run.stats
+        stats["jac_evals"] = self.solver.njev
+        stats["linear_solves"] = getattr(self.solver, "nlu", None)
+
+    def _backend_failure(self, exc) -> StepFailure:
+        """The :class:`StepFailure` of an exception raised inside scipy's step (SuperLU's "Factor is
+        exactly singular", LAPACK's errors, ...): its type and message are the reason."""
+        solver, text = self.solver, str(exc) or "no message"
+        reason = f"scipy's {self.solver_class} raised {type(exc).__name__}: {text}"
+        if "singular" in text.lower():
+            return StepFailure(reason, "use cvode-sparse (an exact Jacobian) or cvode, or loosen rtol/atol",
+                               t=float(solver.t), kind="singular")
+        return StepFailure(reason, "use another method (cvode, cvode-sparse), or loosen rtol/atol",
+                           t=float(solver.t), kind="backend")
 
     def state_at(self, t):
         if t == self.t:
