@@ -16,7 +16,7 @@ from polyseg_mol.cli import _main as cli
 from polyseg_mol.cli import main, parse_value
 from polyseg_mol.integrators import METHODS
 from polyseg_mol.io._progress import ProgressBar
-from polyseg_mol.io.plotting import plot_fig2
+from polyseg_mol.io.plotting import plot_fig2, save_figure
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -83,6 +83,23 @@ def test_set_sizes_and_bare_string(tmp_path):
         assert ds.attrs["method"] == "tvd-ssprk2"
 
 
+@pytest.mark.parametrize("method, option, value", [("tvd", "cfl", 0.2), ("cvode", "atol", 1e-4)])
+def test_cfl_and_atol_reach_the_solver(tmp_path, method, option, value):
+    """The run is the API's run with that option, bit for bit, and not the default one (tvd at cfl 0.2
+    takes twice its default 0.4's steps; cvode at atol 1e-4 about half of its default 1e-12's)."""
+    out = tmp_path / "o.nc"
+    argv = ["run", "paper-fig2", "--set", "time.t_end=1.0", "--set", "time.outputs=[0.0, 1.0]", "--method", method,
+            f"--{option}", str(value), "--out", str(out), "-q"]
+    assert main(argv) == 0
+    scene = Scene.builtin("paper-fig2").replace(t_end=1.0, outputs=(0.0, 1.0))
+    given, default = solve(scene, method, **{option: value}), solve(scene, method)
+    with xr.open_dataset(out) as ds:
+        np.testing.assert_array_equal(ds["phi"].values, given.phi)
+        assert int(ds.attrs["stats_steps"]) == given.stats["steps"]
+    assert abs(given.stats["steps"] - default.stats["steps"]) > 0.4 * default.stats["steps"]
+    assert np.abs(given.phi - default.phi).max() > 1e-6
+
+
 def test_set_inline_tables_for_layers(tmp_path):
     out = tmp_path / "l.nc"
     layers = "[{top = 0.5, fractions = [0.0, 1.0]}, {top = 1.0, fractions = [1.0, 0.0]}]"
@@ -102,11 +119,58 @@ def test_parse_value(text, value):
     assert parse_value(text) == value
 
 
-def test_run_plot_writes_png(tmp_path):
-    fig = tmp_path / "fig.png"
-    assert main(["run", "paper-fig2", "--plot", str(fig), "-q"]) == 0
-    assert _is_png(fig)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["fig.png"]  # no temporary files left
+def _png_size(path):
+    """``(width, height)`` in pixels from the PNG's IHDR chunk."""
+    head = path.read_bytes()[:24]
+    assert head[:8] == PNG_MAGIC and head[12:16] == b"IHDR"
+    return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+
+
+def _drawn_figures(monkeypatch):
+    """The figures the CLI hands to save_figure, kept (and still written) so that a test can read them."""
+    import polyseg_mol.io.plotting as plotting
+
+    drawn, save = [], plotting.save_figure
+
+    def keep(fig, path):
+        drawn.append(fig)
+        return save(fig, path)
+    monkeypatch.setattr(plotting, "save_figure", keep)
+    return drawn
+
+
+def _check_fig2(fig, ds):
+    """The Fig. 2 figure of ``ds``: the sbar map holds sbar(t, z), each third's panel one curve of the
+    mean phi(s) over its cells per output time, labelled and styled as the paper's."""
+    phi, sbar, t = ds["phi"].values, ds["sbar"].values, ds["t"].values
+    axes = fig.axes
+    assert len(axes) == 5  # the map, the top, middle and bottom thirds, the map's colour bar
+    assert (axes[0].get_xlabel(), axes[0].get_ylabel(), axes[0].get_title()) == ("$t$", "$z$", "paper-fig2 (tvd)")
+    (mesh,) = axes[0].collections
+    np.testing.assert_array_equal(np.asarray(mesh.get_array()).reshape(sbar.T.shape), sbar.T)
+    nz = phi.shape[1]
+    thirds = np.array_split(np.arange(nz), 3)[::-1]  # cells bottom up: the top third first
+    for panel, cells, label in zip(axes[1:4], thirds, ("top", "middle", "bottom"), strict=True):
+        assert panel.get_title().startswith(f"{label} third") and panel.get_ylabel() == r"$\phi$"
+        lines = panel.get_lines()
+        assert [line.get_label() for line in lines] == [f"t = {x:g}" for x in t]
+        assert [line.get_linestyle() for line in lines][-1] == "-"  # solid at the last time
+        for k, line in enumerate(lines):
+            np.testing.assert_array_equal(line.get_xdata(), ds["s"].values)
+            np.testing.assert_allclose(line.get_ydata(), phi[k, cells].mean(axis=0), rtol=1e-14)
+    assert axes[3].get_xlabel() == "$s$"
+
+
+def test_run_plot_writes_png(tmp_path, monkeypatch):
+    drawn = _drawn_figures(monkeypatch)
+    fig, out = tmp_path / "fig.png", tmp_path / "r.nc"
+    assert main(["run", "paper-fig2", "--plot", str(fig), "--out", str(out), "-q"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fig.png", "r.nc"]  # no temporary files left
+    (figure,) = drawn
+    with xr.open_dataset(out) as ds:
+        _check_fig2(figure, ds)
+    width, height = _png_size(fig)
+    assert (width, height) == tuple(round(x * figure.dpi) for x in figure.get_size_inches())  # 6 x 8 inches
 
 
 def test_run_scene_from_toml_file(tmp_path, capsys):
@@ -145,10 +209,14 @@ def test_help_exits_zero(capsys):
 
 
 # -- plot ---------------------------------------------------------------------
-def test_plot_writes_png(fig2_nc, tmp_path):
+def test_plot_writes_png(fig2_nc, tmp_path, monkeypatch):
+    drawn = _drawn_figures(monkeypatch)
     fig = tmp_path / "fig2.png"
     assert main(["plot", str(fig2_nc), "--out", str(fig)]) == 0
-    assert _is_png(fig)
+    (figure,) = drawn
+    with xr.open_dataset(fig2_nc) as ds:
+        _check_fig2(figure, ds)
+    assert _png_size(fig) == tuple(round(x * figure.dpi) for x in figure.get_size_inches())
 
 
 def test_plot_default_name_and_other_format(fig2_nc, tmp_path):
@@ -163,10 +231,10 @@ def test_plot_default_name_and_other_format(fig2_nc, tmp_path):
 def test_plot_fig2_takes_a_result_with_many_times(tmp_path):
     scene = Scene.builtin("fig4a").replace(t_end=2.0, outputs=None)  # 51 output times
     result = solve(scene)
-    path = plot_fig2(result, tmp_path / "many.png")
+    path = save_figure(plot_fig2(result), tmp_path / "many.png")
     assert _is_png(path)
     one = solve(scene, t_eval=[2.0])  # a single output time still draws
-    assert _is_png(plot_fig2(one.to_xarray(), tmp_path / "one.png"))
+    assert _is_png(save_figure(plot_fig2(one.to_xarray()), tmp_path / "one.png"))
 
 
 # -- bad input ----------------------------------------------------------------
