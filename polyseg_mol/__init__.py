@@ -16,3 +16,16 @@ __all__ = ["LIMITERS", "METHODS", "Grid", "Layer", "Model", "Result", "Scene", "
            "SolverError", "SteadyStateNotReached", "builtin_scenes", "cache", "exact", "load", "reductions",
            "segregation_time", "solve", "studies", "sweep", "convergence",
            "work_precision", "stability"]
+
+
+def __getattr__(name):
+    # polyseg_mol.plotting (the figures, polyseg_mol.io.plotting) imports matplotlib: only when first asked for
+    if name == "plotting":
+        import importlib
+
+        return importlib.import_module(".io.plotting", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted({*globals(), "plotting"})

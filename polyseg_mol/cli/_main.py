@@ -162,9 +162,9 @@ def _cmd_run(args) -> int:
         if out is not None:
             written.append(result.save(out))
         if fig is not None:
-            from ..io.plotting import plot_fig2
+            from ..io.plotting import plot_fig2, save_figure
 
-            written.append(plot_fig2(result, fig))
+            written.append(save_figure(plot_fig2(result), fig))
     except BaseException:
         for p in written:  # an error exit leaves no outputs behind
             Path(p).unlink(missing_ok=True)
@@ -183,7 +183,7 @@ def _cmd_plot(args) -> int:
     dest = figure_file(args.out if args.out else src.with_suffix(".png"), "--out")
     import xarray as xr
 
-    from ..io.plotting import plot_fig2
+    from ..io.plotting import plot_fig2, save_figure
 
     try:
         with xr.open_dataset(src) as ds:
@@ -191,7 +191,7 @@ def _cmd_plot(args) -> int:
     except (OSError, ValueError) as exc:
         reason = _one_line(exc).split(". ")[0][:160]
         raise ValueError(f"FILE.nc: cannot read {str(src)!r} as netCDF ({reason})") from None
-    path = plot_fig2(ds, dest)
+    path = save_figure(plot_fig2(ds), dest)
     print(f"wrote {path}")
     return EXIT_OK
 

@@ -9,11 +9,13 @@ no matplotlib; :func:`save_figure` writes a figure atomically.
 
 from __future__ import annotations
 
+import os
+import reprlib
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FIGURE_FORMATS", "axes_for", "draw_convergence", "draw_stability", "draw_work_precision",
+__all__ = ["FIG2_PANELS", "FIGURE_FORMATS", "axes_for", "draw_convergence", "draw_stability", "draw_work_precision",
            "figure_format", "plot_fig2", "save_figure"]
 
 #: Line styles of the distributions, oldest first; the last output is solid (paper Fig. 2).
@@ -179,22 +181,70 @@ def _pick_times(t: np.ndarray) -> list[int]:
     return sorted(set(picks))
 
 
-def plot_fig2(data, path, *, times=None):
-    """Draw the paper's Fig. 2(b) panels for a run and save them.
+#: Panels of :func:`plot_fig2`: the sbar(z, t) map, then phi(s) in the top, middle and bottom thirds.
+FIG2_PANELS = 4
+
+
+def _fig2_axes(ax):
+    """``(container, axes, owned)`` for :func:`plot_fig2`: the (Sub)Figure drawn on, its four axes,
+    and whether the container is the function's own (then the legend goes below the panels)."""
+    from matplotlib.axes import Axes
+    from matplotlib.figure import FigureBase
+
+    if ax is None:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        ax = Figure(figsize=(6.0, 8.0), layout="constrained")
+        FigureCanvasAgg(ax)
+    if isinstance(ax, FigureBase):
+        return ax, ax.subplots(FIG2_PANELS, 1, height_ratios=(1.6, 1, 1, 1)), True
+    if isinstance(ax, (str, bytes, os.PathLike)):
+        got = f"the path {os.fsdecode(ax)!r}; to write a file, save_figure(plot_fig2(result), path)"
+    elif isinstance(ax, Axes):
+        got = "one Axes"
+    elif hasattr(ax, "__iter__"):
+        axes = list(np.ravel(np.asarray(ax, dtype=object)))
+        if len(axes) == FIG2_PANELS and all(isinstance(a, Axes) for a in axes):
+            return axes[0].figure, axes, False
+        got = f"{len(axes)} items, {sum(isinstance(a, Axes) for a in axes)} of them Axes"
+    else:
+        got = reprlib.repr(ax)
+    raise ValueError(f"ax: a matplotlib Figure or SubFigure, or a sequence of {FIG2_PANELS} Axes (the sbar map, "
+                     f"then the top, middle and bottom thirds), got {got}")
+
+
+def _root_figure(container):
+    """The top-level Figure holding ``container`` (a Figure or SubFigure), which can be saved."""
+    from matplotlib.figure import Figure
+
+    while not isinstance(container, Figure):
+        container = container.figure
+    return container
+
+
+def plot_fig2(data, ax=None, *, times=None):
+    """Draw the paper's Fig. 2(b) panels for a run; the Figure.
 
     Top: the mean grainsize ``sbar(z, t)`` as a map (t across, z up).  Below:
     ``phi(s)`` averaged over the cells of the top, middle and bottom thirds of
     the flow, one curve per output time: dashed at the first, then dash-dotted,
-    dotted, ..., solid at the last.
+    dotted, ..., solid at the last.  Write it to a file with
+    :func:`save_figure` (``save_figure(plot_fig2(result), "fig2.png")``).
 
     Parameters
     ----------
     data : xarray.Dataset or Result
         A dataset as written by :meth:`Result.to_dataset` (or read back from
         ``polyseg run --out``), or a :class:`~polyseg_mol.Result`.
-    path : str or os.PathLike
-        Output file; its extension picks the format (``.png``, ``.pdf``, ...).
-        Written atomically: the file appears only once complete.
+    ax : matplotlib Figure or SubFigure, or sequence of 4 Axes, optional
+        Where to draw.  The figure is drawn as four panels, so one Axes is not
+        enough: an empty Figure or SubFigure (e.g. ``fig.subfigures(1, 2)[0]``
+        beside other work, in a figure of ``layout="constrained"`` so that the
+        panels do not overlap) gets the four panels stacked and the legend below
+        them; four Axes (``fig.subplots(4, 1)``) get one panel each, the map
+        first, and the legend in the top third's panel.  Default: a new Figure
+        (6 x 8 inches, constrained layout, the Agg canvas, so no pyplot state).
     times : sequence of float, optional
         Output times whose distributions are drawn (the nearest stored times).
         Default: all when there are at most four, otherwise those nearest to
@@ -202,19 +252,17 @@ def plot_fig2(data, path, *, times=None):
 
     Returns
     -------
-    pathlib.Path
-        The written file.
+    matplotlib.figure.Figure
+        The top-level figure drawn on (the one holding ``ax``, or the new one);
+        the map's colour bar is an extra axes on it.
 
     Raises
     ------
     ValueError
-        If the data lack ``phi``/``sbar`` or the format is not supported.
+        If the data lack ``phi``/``sbar``, or ``ax`` is none of the above.
     """
-    from matplotlib.figure import Figure
-
-    path = Path(path)
-    figure_format(path)  # a format matplotlib cannot write is refused before drawing
     ds = _as_dataset(data)
+    container, axes, owned = _fig2_axes(ax)
     t, z, s = (np.asarray(ds[c].values, dtype=float) for c in ("t", "z", "s"))
     sbar = np.asarray(ds["sbar"].transpose("t", "z").values, dtype=float)
     phi = np.asarray(ds["phi"].transpose("t", "z", "s").values, dtype=float)
@@ -223,10 +271,8 @@ def plot_fig2(data, path, *, times=None):
     else:
         idx = sorted({int(np.argmin(np.abs(t - float(x)))) for x in times})
 
-    fig = Figure(figsize=(6.0, 8.0), layout="constrained")
-    axes = fig.subplots(4, 1, height_ratios=(1.6, 1, 1, 1))
     mesh = axes[0].pcolormesh(_edges(t), _edges(z, 0.0, 1.0), sbar.T, shading="flat", cmap="viridis")
-    fig.colorbar(mesh, ax=axes[0], label=r"$\bar{s}$")
+    container.colorbar(mesh, ax=axes[0], label=r"$\bar{s}$")
     axes[0].set(xlabel="$t$", ylabel="$z$")
     title = ds.attrs.get("scene_name", "")
     if ds.attrs.get("method"):
@@ -236,17 +282,19 @@ def plot_fig2(data, path, *, times=None):
     order = np.argsort(z)
     thirds = np.array_split(order, 3)[::-1]  # top of the flow first
     marker = "o" if len(s) < 6 else None
-    for ax, cells, label in zip(axes[1:], thirds, ("top", "middle", "bottom"), strict=True):
+    for panel, cells, label in zip(axes[1:], thirds, ("top", "middle", "bottom"), strict=True):
         prof = phi[:, cells, :].mean(axis=1)
         for n, k in enumerate(idx):
             style = "-" if n == len(idx) - 1 else _STYLES[n % len(_STYLES)]
-            ax.plot(s, prof[k], linestyle=style, color="k", marker=marker, label=f"t = {t[k]:g}")
-        ax.set_ylabel(r"$\phi$")
-        ax.set_title(f"{label} third (cells at z = {z[cells].min():.3g} to {z[cells].max():.3g})",
-                     fontsize="small")
+            panel.plot(s, prof[k], linestyle=style, color="k", marker=marker, label=f"t = {t[k]:g}")
+        panel.set_ylabel(r"$\phi$")
+        panel.set_title(f"{label} third (cells at z = {z[cells].min():.3g} to {z[cells].max():.3g})",
+                        fontsize="small")
     axes[-1].set_xlabel("$s$")
-    handles, labels = axes[1].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncols=min(len(idx), 6), frameon=False,
-               fontsize="small")
-
-    return save_figure(fig, path)
+    if owned:
+        handles, labels = axes[1].get_legend_handles_labels()
+        container.legend(handles, labels, loc="outside lower center", ncols=min(len(idx), 6), frameon=False,
+                         fontsize="small")
+    else:
+        axes[1].legend(fontsize="x-small", frameon=False)
+    return _root_figure(container)
