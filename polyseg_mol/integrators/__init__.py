@@ -40,7 +40,8 @@ this package or not):
    ``self.t_end``, no further than the next output time if the method
    lands on outputs; updates ``self.t``, ``self.t_old`` and ``self.y``;
    returns the steps taken; raises :class:`StepFailure` with a reason and
-   a suggestion when it cannot go on) and :meth:`~Integrator.state_at`
+   a suggestion when it cannot go on, ``from`` the back end's exception
+   where one was raised) and :meth:`~Integrator.state_at`
    (the state at a time inside the last step).  Override
    :meth:`~Integrator.criterion`, :meth:`~Integrator.crossing` or
    :meth:`~Integrator.last_step` where the method knows them more cheaply
@@ -49,6 +50,7 @@ this package or not):
 The loop sets ``self.run`` (a :class:`Run`) and ``self.t_end`` before
 ``start``.  It owns everything else: the outputs, the steady-state stop,
 ``max_steps``, the NaN and Inf check, stagnation of adaptive methods,
+numpy's floating-point errors (counted, not warned about one by one),
 progress, the statistics (:data:`STAT_KEYS`; an integrator adds its own
 counts to ``run.stats`` and wraps one-off costs such as compilation in
 ``run.compiling(label)``) and the :class:`~polyseg_mol.SolverError` that
