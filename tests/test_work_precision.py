@@ -18,28 +18,41 @@ def study():
                              repeats=2, workers=0)
 
 
-def test_table_has_every_point_and_errors_fall_with_the_setting(study):
+def test_table_has_every_point_and_errors_fall_at_the_expected_rate(study):
+    """The reference is a tight cvode run on the same grid, so the errors are those of time stepping:
+    tvd-ssprk3's falls at third order in cfl (measured 3.2), cvode's with rtol (a factor 370 over three
+    decades) and stays within two decades above it (measured 7 rtol and 20 rtol); each tighter point costs
+    more steps and right-hand sides."""
     t = study.table
     assert t["method"].tolist() == ["tvd-ssprk3", "tvd-ssprk3", "cvode", "cvode"]
     assert (t["status"] == "ok").all()
-    for method, rows in t.groupby("method"):
-        errors = rows["error"].to_numpy()
-        assert errors[1] < errors[0], method  # looser first, tighter second
-    assert (t["wall_min"] <= t["wall_median"]).all() and (t["steps"] > 0).all()
-    assert np.isnan(t.loc[t["method"] == "tvd-ssprk3", "jac_evals"]).all() or (
-        t.loc[t["method"] == "tvd-ssprk3", "jac_evals"] == 0).all()
+    tvd, cvode = (t[t["method"] == m].reset_index(drop=True) for m in ("tvd-ssprk3", "cvode"))
+    assert tvd["value"].tolist() == [0.8, 0.4] and cvode["value"].tolist() == [1e-4, 1e-7]
+    order = math.log2(tvd["error"][0] / tvd["error"][1])
+    assert 2.5 < order < 3.6, order
+    assert cvode["error"][1] < cvode["error"][0] / 100  # at least rtol^(2/3)
+    assert (cvode["value"] < cvode["error"]).all() and (cvode["error"] < 100 * cvode["value"]).all()
+    for rows in (tvd, cvode):
+        assert rows["steps"][1] > rows["steps"][0] > 0 and rows["rhs_evals"][1] > rows["rhs_evals"][0]
+    assert np.isfinite(t["wall_min"]).all() and (t["wall_min"] > 0).all()
+    assert (tvd["jac_evals"].isna() | (tvd["jac_evals"] == 0)).all()
 
 
 def test_pareto_front_and_cost_at_an_error(study):
-    front = study.pareto
-    assert len(front) >= 1
-    assert front["error"].is_monotonic_decreasing and front["wall_min"].is_monotonic_increasing
     t = study.table
+    # the front is exactly the points no other point beats in both error and wall time
+    beaten = [any((o["error"] <= r["error"] and o["wall_min"] <= r["wall_min"]) and j != i
+                  for j, o in t.iterrows()) for i, r in t.iterrows()]
+    front = study.pareto
+    assert sorted(front.index) == [i for i, b in zip(t.index, beaten, strict=True) if not b] and len(front) >= 1
+    assert front["error"].is_monotonic_decreasing and front["wall_min"].is_monotonic_increasing
     cvode = t[t["method"] == "cvode"]
     middle = math.sqrt(cvode["error"].iloc[0] * cvode["error"].iloc[1])
     cost = study.cost_at(middle)
     assert cost.index.tolist() == ["tvd-ssprk3", "cvode"] and cost.loc["cvode", "bound"] == "interpolated"
-    assert cvode["wall_min"].min() <= cost.loc["cvode", "wall_min"] <= cvode["wall_min"].max()
+    # log-log interpolation at the errors' geometric mean: the wall times' geometric mean
+    w = cvode["wall_min"].to_numpy()
+    assert cost.loc["cvode", "wall_min"] == pytest.approx(math.sqrt(w[0] * w[1]), rel=1e-12)
     unreached = study.cost_at(1e-30)
     assert math.isnan(unreached.loc["cvode", "wall_min"]) and (unreached["bound"] == "unreached").all()
 
@@ -62,7 +75,9 @@ def test_exact_reference_and_fresh_worker_memory(tmp_path):
     ballast = np.ones(600 * 2**17)  # 600 MB in this process, which the worker is forked from
     wp = pm.work_precision(scene, ["tvd"], settings={"tvd": [0.4]}, reference=steady, repeats=1, workers=1)
     row = wp.table.iloc[0]
-    assert row["status"] == "ok" and 1e-4 < row["error"] < 1e-1  # nz = 10 discretisation error
+    # the error is that of the run against the exact steady state, at the last output, in the max norm
+    direct = pm.exact.error(steady, pm.solve(scene, "tvd", cfl=0.4), times=[30.0]).max
+    assert row["status"] == "ok" and row["error"] == pytest.approx(direct, rel=1e-12)
     # the worker's own memory: numpy and the package imported, none of the parent's 600 MB
     assert 20 < row["peak_rss_mb"] < 300 < peak_rss_mb() and ballast.sum() > 0
     fig = wp.plot()
