@@ -12,7 +12,7 @@ from .io._datasets import DatasetParts
 from .io._netcdf import CONVENTIONS, package_version
 from .model._diagnostics import steady_criterion
 from .model._model import Model
-from .problem._display import abbreviated, html_summary, number, text_summary
+from .problem._display import html_summary, result_rows, result_title, text_summary
 from .problem._scene import Scene
 
 
@@ -96,43 +96,16 @@ class Result:
         return _restore, (state,)
 
     def _summary(self) -> list[tuple[str, str]]:
-        """The rows of :meth:`__repr__` and :meth:`_repr_html_`: grid, times, invariants, statistics."""
-        rows = [("grid", f"nz {self.scene.nz} x ns {self.scene.n_sizes}")]
-        times = f"{len(self.t)} outputs ({abbreviated(self.t)})" if len(self.t) else "no outputs"
-        if self.t_steady is not None:
-            times += f"; steady at t = {number(self.t_steady)}"
-        elif self.closest_steady is not None:
-            criterion, when = self.closest_steady
-            times += f"; not steady, closest criterion {number(criterion)} at t = {number(when)}"
-        rows.append(("times", times))
-        if len(self.t):
-            inv = self.invariants
-            rows.append(("invariants", f"mass error {number(inv['mass_error'])}, partition error "
-                         f"{number(inv['partition_error'])}, min phi {number(inv['min_phi'])} "
-                         f"(relative {number(inv['min_phi_relative'])})"))
-        stats = self.stats
-        counts = []
-        if stats.get("steps") is not None:
-            counts.append(f"{stats['steps']} steps ({stats.get('rejected_steps') or 0} rejected)")
-        for key in ("rhs_evals", "jac_evals", "linear_solves"):
-            if stats.get(key):
-                counts.append(f"{stats[key]} {key.replace('_', ' ')}")
-        if stats.get("wall_time") is not None:
-            counts.append(f"wall time {stats['wall_time']:.3g} s")
-        if stats.get("compile_time"):
-            counts.append(f"compile time {stats['compile_time']:.3g} s")
-        rows.append(("stats", ", ".join(counts) or "none"))
-        if self.options:
-            rows.append(("options", ", ".join(f"{k}={v!r}" for k, v in self.options.items())))
-        return rows
+        """The rows of :meth:`__repr__` and :meth:`_repr_html_`: grid, times, invariants, statistics, options."""
+        return result_rows(self)
 
     def __repr__(self) -> str:
         """A few lines: scene, method, grid, output times, invariants, statistics, options (under 1,000 characters)."""
-        return text_summary(f"Result {self.scene.name!r} by {self.method} ({self.backend})", self._summary())
+        return text_summary(result_title(self), self._summary())
 
     def _repr_html_(self) -> str:
         """The summary of :meth:`__repr__` as a small HTML table, for notebooks."""
-        return html_summary(f"Result {self.scene.name!r} by {self.method} ({self.backend})", self._summary())
+        return html_summary(result_title(self), self._summary())
 
     @property
     def z(self) -> np.ndarray:

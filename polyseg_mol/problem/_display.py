@@ -47,3 +47,44 @@ def html_summary(title: str, rows) -> str:
                    for label, text in rows)
     return (f"<table class=\"polyseg-summary\"><caption style=\"text-align: left\"><b>"
             f"{html.escape(shorten(title))}</b></caption>{body}</table>")
+
+
+def result_title(result) -> str:
+    """``Result 'scene' by method (backend)``: the first line of a result's summary."""
+    return f"Result {result.scene.name!r} by {result.method} ({result.backend})"
+
+
+def result_rows(result) -> list[tuple[str, str]]:
+    """The rows of a result's summary: grid, output times and steady time, invariants, statistics, options.
+
+    Reads a :class:`~polyseg_mol.Result` by its attributes (this layer knows no result); the
+    invariants are left out of a result without outputs, and statistics a method does not count.
+    """
+    rows = [("grid", f"nz {result.scene.nz} x ns {result.scene.n_sizes}")]
+    times = f"{len(result.t)} outputs ({abbreviated(result.t)})" if len(result.t) else "no outputs"
+    if result.t_steady is not None:
+        times += f"; steady at t = {number(result.t_steady)}"
+    elif result.closest_steady is not None:
+        criterion, when = result.closest_steady
+        times += f"; not steady, closest criterion {number(criterion)} at t = {number(when)}"
+    rows.append(("times", times))
+    if len(result.t):
+        inv = result.invariants
+        rows.append(("invariants", f"mass error {number(inv['mass_error'])}, partition error "
+                     f"{number(inv['partition_error'])}, min phi {number(inv['min_phi'])} "
+                     f"(relative {number(inv['min_phi_relative'])})"))
+    stats = result.stats
+    counts = []
+    if stats.get("steps") is not None:
+        counts.append(f"{stats['steps']} steps ({stats.get('rejected_steps') or 0} rejected)")
+    for key in ("rhs_evals", "jac_evals", "linear_solves"):
+        if stats.get(key):
+            counts.append(f"{stats[key]} {key.replace('_', ' ')}")
+    if stats.get("wall_time") is not None:
+        counts.append(f"wall time {stats['wall_time']:.3g} s")
+    if stats.get("compile_time"):
+        counts.append(f"compile time {stats['compile_time']:.3g} s")
+    rows.append(("stats", ", ".join(counts) or "none"))
+    if result.options:
+        rows.append(("options", ", ".join(f"{k}={v!r}" for k, v in result.options.items())))
+    return rows
