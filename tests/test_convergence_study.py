@@ -14,6 +14,7 @@ SHORT = pm.Scene.builtin("paper-fig2").replace(t_end=2.0, outputs=[0.0, 2.0], li
 @pytest.mark.parametrize("method, order", [("tvd", 1.0), ("tvd-ssprk2", 2.0), ("tvd-ssprk3", 3.0)])
 def test_time_orders_by_self_convergence(method, order):
     study = pm.convergence(SHORT, {"cfl": [0.8, 0.4, 0.2, 0.1]}, method=method)
+    assert study.to_dataset().attrs["method"] == method
     orders = study.table["order"].dropna().to_numpy()
     assert orders.size == 2 and np.all(np.abs(orders - order) < 0.1 * order), orders
     assert study.table["asymptotic"].dropna().all()
@@ -80,3 +81,25 @@ def test_a_failed_level_is_a_solver_error_naming_the_level():
     error = info.value
     assert error.method == "tvd" and error.t_reached == 0.0 and error.stats["steps"] == 0
     assert "raise max_steps" in error.suggestion
+
+
+def test_the_command_line_prints_errors_to_three_significant_figures(capsys, tmp_path):
+    """pandas' own display printed the errors with six decimals (an error of 4.2e-6 as 0.000004)."""
+    import re
+
+    import xarray as xr
+
+    from polyseg_mol.cli import main
+    from polyseg_mol.studies._protocol import format_number
+
+    out = tmp_path / "c.nc"
+    assert main(["converge", "paper-fig2", "--refine", "cfl=0.4,0.2,0.1", "--method", "tvd-ssprk3", "--set",
+                 "grid.nz=10", "--set", "sizes.ns=4", "--set", "time.t_end=0.5", "--set", "numerics.limiter=vanalbada",
+                 "--workers", "0", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    with xr.open_dataset(out) as ds:
+        errors = ds["error"].values[:2]
+        assert (ds.attrs["method"], ds.attrs["quantity"], ds.attrs["norm"]) == ("tvd-ssprk3", "phi", "l1")
+    assert np.all(errors < 1e-4) and errors[1] < 1e-5  # six decimals flattened these to 0.00003x, 0.00000x
+    assert all(format_number(e) in printed for e in errors), printed
+    assert not re.search(r"\d\.\d{6}", printed), printed

@@ -97,6 +97,39 @@ def test_a_study_goes_through_the_output_seam(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.csv", "c.nc", "c.png"]
 
 
+@pytest.mark.parametrize("name", STUDIES)
+def test_a_study_prints_its_settings_and_three_significant_figures(name):
+    """pandas' display gave six decimals: an error of 4.2e-6 printed as 0.000004."""
+    study = STUDIES[name]()
+    study.table["measured"] = [4.2e-6, 0.1234567, 12.5, math.nan][: len(study.table)]
+    shown = study.to_string()
+    assert "4.2e-06" in shown and "0.123" in shown and "0.1234567" not in shown and "0.000004" not in shown
+    title = "; ".join(f"{k}: {v}" for k, v in study.attrs.items())
+    assert str(study) == repr(study) == f"{type(study).__name__} ({title})\n{shown}"
+    page = study._repr_html_()
+    assert page.startswith(f"<p>{type(study).__name__} (") and "<table" in page and "4.2e-06" in page
+
+
+def test_a_number_prints_to_three_figures_and_a_count_in_full():
+    from polyseg_mol.studies._protocol import format_number
+
+    assert [format_number(v) for v in (4.2e-6, 0.123456, 1.98765, 12345.0, 3, math.nan)] == [
+        "4.2e-06", "0.123", "1.99", "12345", "3", "nan"]
+
+
+def test_study_outputs_name_their_methods_quantity_norm_and_reference(tmp_path):
+    study = Convergence(table=convergence().table, refined="nz", quantity="phi", norm="l1", reference="rocking",
+                        method="tvd")
+    assert study.attrs == {"method": "tvd", "refined": "nz", "quantity": "phi", "norm": "l1", "reference": "rocking"}
+    wp = WorkPrecision(table=work_precision().table, norm="max", reference="cvode at rtol 1e-11, atol 1e-14")
+    assert wp.attrs == {"methods": "tvd, cvode", "quantity": "phi", "norm": "max",
+                        "reference": "cvode at rtol 1e-11, atol 1e-14"}
+    assert stability_map().attrs["methods"] == "tvd, cvode"
+    io.save(tmp_path / "wp.nc", wp.to_dataset())  # what --out writes
+    with xr.open_dataset(tmp_path / "wp.nc") as ds:
+        assert {k: ds.attrs[k] for k in wp.attrs} == wp.attrs and ds.attrs["Conventions"] == "CF-1.10"
+
+
 def test_a_study_without_a_figure_is_no_study():
     class Half(Study):
         table = pd.DataFrame()

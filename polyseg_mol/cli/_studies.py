@@ -158,6 +158,7 @@ def _save(study, nc, csv, plot) -> int:
 
 def cmd_sweep(args) -> int:
     from ..studies import sweep
+    from ..studies._protocol import format_table
 
     scene = scene_from(args)
     vary = _parse_vary(args.vary)
@@ -174,7 +175,7 @@ def cmd_sweep(args) -> int:
     scalars = [v for v in ds.data_vars if ds[v].dims == ds.status.dims]
     frame = ds[scalars].to_dataframe().reset_index()
     if not args.quiet:
-        print(frame.to_string(index=False))
+        print(format_table(frame))
         print(f"points: {ds.status.size} ({ds.attrs['computed']} computed, {ds.attrs['loaded']} loaded from "
               f"{store}); status: " + ", ".join(f"{s} {int((ds.status == s).sum())}"
                                                 for s in sorted(set(ds.status.values.ravel()))))
@@ -205,7 +206,7 @@ def cmd_converge(args) -> int:
                         progress=not args.quiet, **options)
     if not args.quiet:
         print(f"{args.quantity}, {args.norm} norm, {study.reference}, method {args.method}")
-        print(study.table.to_string(index=False))
+        print(study.to_string())
     return _save(study, nc, csv, plot)
 
 
@@ -226,6 +227,7 @@ def _reference(name, scene):
 def cmd_compare(args) -> int:
     from ..integrators import get_integrator
     from ..studies import work_precision
+    from ..studies._protocol import format_table
 
     scene = scene_from(args)
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
@@ -240,7 +242,7 @@ def cmd_compare(args) -> int:
                            repeats=args.repeats, norm=args.norm, workers=args.workers, progress=not args.quiet)
     shown = study.table.drop(columns=["message"])
     if not args.quiet:
-        print(shown.to_string(index=False))
+        print(format_table(shown))
         print("Pareto front: " + ", ".join(f"{r.method} {r.setting}={r.value:g}" for r in study.pareto.itertuples()))
     return _save(study, nc, csv, plot)
 

@@ -44,11 +44,12 @@ _SOLVER_MESSAGE = re.compile(r"method '[^']*' failed at t = (?P<t>[-+0-9.eE]+|na
                              r"\. \[[^\]]*\]\. Suggestion: (?P<suggestion>.*)", re.DOTALL)
 
 
-@dataclass
+@dataclass(repr=False)
 class Convergence(Study):
     """A convergence study's table (a ``pandas.DataFrame``, one row per level) and its setting.
 
-    Follows the :class:`~polyseg_mol.studies.Study` protocol.
+    Follows the :class:`~polyseg_mol.studies.Study` protocol.  ``method`` is
+    the integrator of every level (None where unknown).
     """
 
     table: object
@@ -56,11 +57,14 @@ class Convergence(Study):
     quantity: str
     norm: str
     reference: str
+    method: str | None = None
 
     @property
     def attrs(self) -> dict:
-        """``refined``, ``quantity``, ``norm`` and ``reference``."""
-        return {"refined": self.refined, "quantity": self.quantity, "norm": self.norm, "reference": self.reference}
+        """``method`` (where known), ``refined``, ``quantity``, ``norm`` and ``reference``."""
+        method = {} if self.method is None else {"method": self.method}
+        return {**method, "refined": self.refined, "quantity": self.quantity, "norm": self.norm,
+                "reference": self.reference}
 
     def plot(self, ax=None, expected=(1, 2, 3)):
         """Log-log error against ``h``, with reference slopes ``expected``; returns the Figure."""
@@ -155,8 +159,19 @@ def convergence(scene, refine, *, method="tvd", quantity="phi", norm="l1", refer
     rows = _table(h, values if quantity not in FIELDS else None, errors, scale, reference is None)
     table = pd.DataFrame({key: levels, "h": h, **rows})
     name = quantity if isinstance(quantity, str) else getattr(quantity, "__name__", "quantity")
-    ref = "self-convergence" if reference is None else getattr(reference, "name", type(reference).__name__)
-    return Convergence(table=table, refined=key, quantity=name, norm=norm, reference=ref)
+    ref = _reference_name(reference)
+    return Convergence(table=table, refined=key, quantity=name, norm=norm, reference=ref, method=method)
+
+
+def _reference_name(reference) -> str:
+    """What the errors are measured against, in words."""
+    if reference is None:
+        return "self-convergence"
+    if hasattr(reference, "name"):  # an exact reference
+        return str(reference.name)
+    if hasattr(reference, "phi"):  # a Result
+        return f"a {reference.method} run"
+    return f"{float(reference):g}"
 
 
 def _check_levels(key, levels, method):

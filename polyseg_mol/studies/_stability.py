@@ -90,7 +90,7 @@ def relative_min_phi(result):
     return result.invariants["min_phi_relative"]
 
 
-@dataclass
+@dataclass(repr=False)
 class StabilityMap(Study):
     """The classification of every (scene, method): ``table`` (pandas DataFrame) and a heat map.
 
@@ -106,8 +106,11 @@ class StabilityMap(Study):
 
     @property
     def attrs(self) -> dict:
-        """The thresholds of the invariant classes (:data:`THRESHOLDS`), as ``threshold_<class>``."""
-        return {f"threshold_{k}": v for k, v in THRESHOLDS.items()}
+        """``methods`` (comma-separated), the ``quantities`` classified and their thresholds
+        (:data:`THRESHOLDS`, as ``threshold_<class>``)."""
+        return {"methods": ", ".join(dict.fromkeys(self.table["method"])),
+                "quantities": "mass_error, partition_error, min_phi_relative",
+                **{f"threshold_{k}": v for k, v in THRESHOLDS.items()}}
 
     def plot(self, ax=None):
         """The heat map of classes, one colour per class; returns the Figure."""

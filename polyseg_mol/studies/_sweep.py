@@ -73,8 +73,10 @@ def sweep(scene, vary, *, method="tvd", outputs=None, zip=False, workers=None, s
         ``crashed``), ``message``, the statistics (``steps`` ... ``wall_time``,
         ``compile_time``, and ``peak_rss_mb``: the peak resident memory of the
         process that ran the point, so far; NaN where a method or a failed point has none) and
-        the quantities (NaN for a failed point).  Attribute ``computed`` is
-        the number of points run, ``loaded`` the number read from ``store``.
+        the quantities (NaN for a failed point).  Attributes: ``methods``
+        (comma-separated, those of the points), ``quantities`` (the names of
+        ``outputs``), ``computed`` (the number of points run) and ``loaded``
+        (the number read from ``store``).
 
     Notes
     -----
@@ -166,5 +168,7 @@ def _dataset(scene, names, axes, points, records, quantities, zipped, method, at
         labels = PROFILE_DIMS.get(spec) if isinstance(spec, str) else None
         extra_dims = labels if labels and len(labels) == ndim else tuple(f"{name}_dim{d}" for d in range(ndim))
         data[name] = (dims + extra_dims, gather(lambda r, n=name: r["values"].get(n), float, math.nan, extra))
+    methods = ", ".join(dict.fromkeys(p.method for p in points))
     return xr.Dataset(data, coords=coords, attrs={"scene_toml": scene.to_toml(), "default_method": method,
+                                                   "methods": methods, "quantities": ", ".join(quantities),
                                                    "source": "polyseg_mol.sweep", **attrs})

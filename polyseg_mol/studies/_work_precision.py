@@ -28,20 +28,28 @@ DEFAULT_CFLS = (0.8, 0.4, 0.2, 0.1)
 REFERENCE = {"method": "cvode", "rtol": 1e-11, "atol": 1e-14}
 
 
-@dataclass
+@dataclass(repr=False)
 class WorkPrecision(Study):
     """The work-precision table (pandas DataFrame, one row per method and setting) and its summaries.
 
-    Follows the :class:`~polyseg_mol.studies.Study` protocol.
+    Follows the :class:`~polyseg_mol.studies.Study` protocol.  ``reference``
+    names what the errors are measured against (None where unknown).
     """
 
     table: object
     norm: str
+    reference: str | None = None
+
+    @property
+    def methods(self) -> list:
+        """The methods of the study, in the table's order."""
+        return list(dict.fromkeys(self.table["method"]))
 
     @property
     def attrs(self) -> dict:
-        """``norm``."""
-        return {"norm": self.norm}
+        """``methods`` (comma-separated), ``quantity`` (``phi``), ``norm`` and ``reference`` (where known)."""
+        reference = {} if self.reference is None else {"reference": self.reference}
+        return {"methods": ", ".join(self.methods), "quantity": "phi", "norm": self.norm, **reference}
 
     @property
     def pareto(self):
@@ -258,7 +266,16 @@ def work_precision(scene, methods, *, settings=None, reference=None, repeats=3, 
     order = {m: i for i, m in enumerate(chosen)}
     table = pd.DataFrame(rows).sort_values(["method", "value"], key=lambda c: c.map(order) if c.name == "method"
                                            else -c, kind="stable").reset_index(drop=True)
-    return WorkPrecision(table=table, norm=norm)
+    return WorkPrecision(table=table, norm=norm, reference=_reference_name(reference))
+
+
+def _reference_name(reference) -> str:
+    """What the errors are measured against, in words."""
+    if reference is None:
+        return f"{REFERENCE['method']} at rtol {REFERENCE['rtol']:g}, atol {REFERENCE['atol']:g}"
+    if hasattr(reference, "cell_averages"):
+        return str(getattr(reference, "name", type(reference).__name__))
+    return f"a {reference.method} run"
 
 
 def _weights(scene):
