@@ -2,9 +2,12 @@
 
 Drawn with matplotlib's object API on the Agg canvas (no pyplot, no global
 backend state), so it works headless and inside other programs.  Every
-study figure comes from :func:`axes_for` (the caller's axes, or a new figure
-of one axes) and one drawing function of a table here, so the studies know
-no matplotlib; :func:`save_figure` writes a figure atomically.
+drawing function returns its Figure and takes ``ax=``, where to draw (default
+a new figure), and writes nothing: :func:`save_figure` writes a figure
+atomically.  Every study figure comes from :func:`axes_for` (the caller's
+axes, or a new figure of one axes) and one drawing function of a table here,
+so the studies know no matplotlib.  The package's ``polyseg_mol.plotting`` is
+this module, imported on first use.
 """
 
 from __future__ import annotations
