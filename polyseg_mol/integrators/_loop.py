@@ -84,6 +84,8 @@ class StepFailure(Exception):
         ``"backend"`` (the back end raised an error of its own): the
         failure's kind, from which the cause is inferred.
 
+    Notes
+    -----
     Raise it ``from`` the back end's exception, where there is one: the
     ``SolverError`` keeps it as its ``__cause__``.
     """
