@@ -14,9 +14,11 @@ and compiled programs from point to point.
 
 from __future__ import annotations
 
+import inspect
 import math
 import multiprocessing
 import os
+import sys
 import time
 from collections import deque
 from multiprocessing.connection import wait
@@ -25,6 +27,43 @@ from ._worker import failed, run_point
 
 POLL = 0.1  # seconds between checks of running points
 REPORTS_KEPT = 11  # progress reports of a running point kept to judge its pace (about 10 s)
+#: exit status of a spawned worker that met a study while importing the main script (no ``__main__`` guard)
+MAIN_GUARD_EXIT = 87
+
+
+def importing_main_in_worker() -> bool:
+    """Whether this process is a spawned worker that is importing the main script right now.
+
+    A spawned process runs the parent's main script again, as module
+    ``__mp_main__``, before it takes any work; a study called at the top
+    level of that script, outside ``if __name__ == "__main__":``, would
+    start its own workers from there.
+    """
+    if multiprocessing.current_process().name == "MainProcess":  # named before the import, parent_process after
+        return False
+    frame = inspect.currentframe()
+    while frame is not None:
+        if frame.f_code.co_name == "<module>" and frame.f_globals.get("__name__") == "__mp_main__":
+            return True
+        frame = frame.f_back
+    return False
+
+
+def called_function() -> str:
+    """The package function the user called (e.g. ``work_precision``): the outermost of this package's frames
+    around this call."""
+    name, frame = "sweep", inspect.currentframe()
+    while frame is not None and frame.f_globals.get("__name__", "").partition(".")[0] == __name__.partition(".")[0]:
+        name, frame = frame.f_code.co_qualname, frame.f_back
+    return name
+
+
+def main_guard_message() -> str:
+    """Why the workers could not start: the study was called where the main script's import runs it again."""
+    script = getattr(sys.modules.get("__main__"), "__file__", None)
+    where = f"the script {script}" if script else "the main script"
+    return (f"{called_function()}() was called at the top level of {where}: its worker processes are spawned and "
+            f"each imports that script again, so call it under 'if __name__ == \"__main__\":' (or pass workers=0)")
 
 
 class InProcess:
@@ -156,9 +195,12 @@ class Processes:
             except (EOFError, OSError):
                 pass
         if w.conn in ready or w.process.sentinel in ready:
+            w.process.join(5)
+            if w.process.exitcode == MAIN_GUARD_EXIT:
+                raise RuntimeError(main_guard_message()) from None
             raise RuntimeError(f"a sweep worker process failed to start (exit status {w.process.exitcode}): "
-                               "workers are spawned and import the main script, so a script must call sweep "
-                               "under 'if __name__ == \"__main__\":'; or use workers=0")
+                               "workers are spawned and import the main script, so a script must call "
+                               f"{called_function()} under 'if __name__ == \"__main__\":'; or use workers=0")
 
     def _outcome(self, w, ready):
         """The record of ``w``'s point if it ended (result, crash or timeout), else None."""
@@ -270,6 +312,10 @@ def executor(workers=None, scheduler=None, timeout=None, fresh=False):
     """The executor for ``workers`` (0: in this process; None: one process per core) and ``scheduler``."""
     if fresh and (scheduler is not None or workers == 0):
         raise ValueError("fresh: a new process per point needs local worker processes (workers >= 1)")
+    if scheduler is None and workers != 0 and importing_main_in_worker():
+        # a worker importing a script that calls a study at its top level: leave quietly, the parent
+        # sees this exit status and raises one error naming the function and the __main__ guard
+        raise SystemExit(MAIN_GUARD_EXIT)
     if scheduler is not None:
         if not isinstance(scheduler, str) or not scheduler:
             raise ValueError(f"scheduler: 'local' or a dask scheduler address, got {scheduler!r}")
