@@ -39,12 +39,18 @@ def in_process():
 
 def test_product_sweep_is_labelled_and_matches_single_runs(in_process):
     ds = in_process
-    assert dict(ds.sizes) == {"mixture.fractions": 2, "grid.nz": 2, "cell": 10}
-    assert ds["mixture.fractions"].values.tolist() == ["[0.2, 0.8]", "[0.5, 0.5]"]
+    # dots as double underscores, so that attribute access works; list values a numeric coordinate
+    assert dict(ds.sizes) == {"mixture__fractions": 2, "grid__nz": 2, "cell": 10, "mixture__fractions_item": 2}
+    assert ds.grid__nz.values.tolist() == [8, 10] and ds.grid__nz.attrs["key"] == "grid.nz"
+    assert ds.mixture__fractions.values.tolist() == [0, 1]  # the index of the values
+    values = ds.mixture__fractions_values
+    assert values.dims == ("mixture__fractions", "mixture__fractions_item") and values.dtype == float
+    assert values.values.tolist() == [[0.2, 0.8], [0.5, 0.5]] and values.attrs["key"] == "mixture.fractions"
     assert (ds.status == "ok").all() and ds.attrs["computed"] == 4
+    assert (ds.attrs["methods"], ds.attrs["quantities"]) == ("tvd", "segregation_time, sbar, mass_error")
     single = pm.segregation_time(BI.replace(fractions=(0.5, 0.5), nz=8))
-    assert ds.segregation_time.sel({"grid.nz": 8}).values[1] == single
-    assert np.isnan(ds.sbar.sel({"grid.nz": 8}).values[:, 8:]).all()  # padded beyond nz = 8
+    assert ds.segregation_time.sel(grid__nz=8, mixture__fractions=1).values == single
+    assert np.isnan(ds.sbar.sel(grid__nz=8).values[:, 8:]).all()  # padded beyond nz = 8
     assert (ds.steps > 0).all() and (ds.mass_error < 1e-12).all()
 
 
@@ -53,6 +59,7 @@ def test_zip_and_solve_settings_sweep():
                   workers=0)
     assert dict(ds.sizes) == {"point": 2}
     assert ds.method.values.tolist() == ["tvd", "cvode"] and (ds.status == "ok").all()
+    assert ds.rtol.dtype == float and np.isnan(ds.rtol.values[0]) and ds.rtol.values[1] == 1e-6  # not "null"
     cfl = pm.sweep(BI, {"cfl": [0.4, 0.2]}, outputs=["t_final"], workers=0)
     assert cfl.steps.values[1] > 1.9 * cfl.steps.values[0]
 
@@ -81,13 +88,26 @@ def test_worker_processes_agree_contain_a_crash_and_time_out(in_process):
     crashed = pm.sweep(BI, {"grid.nz": [8, 10]}, outputs={"x": crash}, workers=2)
     assert crashed.status.values.tolist() == ["crashed", "crashed"]
     assert "exit status 7" in str(crashed.message.values[0])
-    mixed = pm.sweep(BI.replace(t_end=40.0), {"grid.nz": [8, 600]}, outputs=["t_final"], workers=2, timeout=3.0,
-                     max_steps=10**8)
+    # a run of a few dozen steps, and one that cannot finish: tens of millions of steps at nz = 600
+    mixed = pm.sweep(BI, {"grid.nz": [8, 600], "time.t_end": [1.0, 1e4]}, zip=True, outputs=["t_final"], workers=2,
+                     timeout=3.0, max_steps=10**8)
     assert mixed.status.values.tolist() == ["ok", "timeout"]
-    assert mixed.t_final.values[0] == 40.0 and np.isnan(mixed.t_final.values[1])
-    # the worker reported its progress: the timeout says how far the run got and what it would need
-    assert re.fullmatch(r"stopped after 3 s \(timeout\) at t = [0-9.e-]+ of t_end = 40; at its pace over the last "
-                        r"\d+ s, about [0-9.e+]+ s more", str(mixed.message.values[1]))
+    assert mixed.t_final.values[0] == 1.0 and np.isnan(mixed.t_final.values[1])
+    # the worker reported its progress (at its first step, then once a second): the timeout says how far
+    # the run got; the pace it adds once two reports came is test_a_timeout_message_gives_the_time_and_pace's
+    assert re.fullmatch(r"stopped after 3 s \(timeout\) at t = [0-9.e-]+ of t_end = 10000(; .*)?",
+                        str(mixed.message.values[1]))
+
+
+def test_a_timeout_message_gives_the_time_and_pace():
+    from polyseg_mol.studies._executors import timeout_message
+
+    assert timeout_message(3.0, []) == "stopped after 3 s (timeout)"
+    head = "stopped after 3 s (timeout) at t = 5 of t_end = 100"
+    assert timeout_message(3.0, [(0.1, 5.0, 100.0)]) == head
+    assert timeout_message(3.0, [(0.1, 0.0, 100.0), (1.1, 2.0, 100.0), (2.1, 5.0, 100.0)]) == (
+        head + "; at its pace over the last 2 s, about 38 s more")  # 95 left at 2.5 a second
+    assert timeout_message(3.0, [(0.1, 5.0, 100.0), (2.1, 5.0, 100.0)]) == head + "; no progress over the last 2 s"
 
 
 def test_points_of_one_shape_share_the_compiled_program_in_a_worker():
@@ -99,6 +119,27 @@ def test_points_of_one_shape_share_the_compiled_program_in_a_worker():
     numpy = pm.sweep(BI, vary, zip=True, method="tvd", outputs=["sbar"], workers=0)
     np.testing.assert_allclose(ds.sbar.values, numpy.sbar.values, rtol=1e-12)
     assert np.ptp(ds.sbar.values[:, 0]) > 1e-3  # the points differ
+
+
+def test_ragged_and_non_numeric_list_values_are_coordinates():
+    from polyseg_mol.studies._points import coordinates
+    from polyseg_mol.studies._sweep import point_table
+
+    sizes = coordinates("sizes.values", [[0.5, 1.0], [0.3, 0.6, 1.0]], "point", own_dimension=False)
+    dims, values, attrs = sizes["sizes__values_values"]
+    assert dims == ("point", "sizes__values_item") and attrs["key"] == "sizes.values"
+    np.testing.assert_array_equal(values, [[0.5, 1.0, np.nan], [0.3, 0.6, 1.0]])
+    layers = [[{"top": 0.5, "fractions": [1, 0]}, {"top": 1.0, "fractions": [0, 1]}], [{"top": 1.0, "fractions": [1, 0]}]]
+    coords = coordinates("mixture.layers", layers, "mixture__layers", own_dimension=True)
+    assert coords["mixture__layers"][1].tolist() == [0, 1]
+    assert coords["mixture__layers_values"][0] == "mixture__layers"  # JSON text: no numbers to tabulate
+    assert coords["mixture__layers_values"][1][1] == '[{"top": 1.0, "fractions": [1, 0]}]'
+    scene = BI.replace(nz=6, t_end=0.1)
+    ds = pm.sweep(scene, {"sizes.values": [[0.5, 1.0], [0.4, 1.0]], "method": ["tvd", "cvode"]}, zip=True,
+                  outputs=["t_final"], workers=0)
+    frame = point_table(ds)  # what polyseg sweep prints and writes as CSV: the values as text again
+    assert frame["sizes__values"].tolist() == ["[0.5, 1.0]", "[0.4, 1.0]"] and frame["method"].tolist() == ["tvd",
+                                                                                                           "cvode"]
 
 
 def test_resume_recomputes_only_missing_points(in_process, tmp_path):
@@ -143,8 +184,9 @@ def test_killed_sweep_resumes_without_recomputing(tmp_path):
         import sys, time
         import polyseg_mol as pm
 
-        def slow(result):
-            time.sleep(0.4)
+        def slow(result):  # the first run stops at its third point until it is killed: the kill lands there
+            if len(sys.argv) == 1 and result.scene.C > 1.0:
+                time.sleep(600)
             return result.t[-1]
 
         ds = pm.sweep(pm.Scene.builtin("fig4b").replace(nz=8), {{"physics.C": [0.5, 1.0, 1.5, 2.0, 2.5, 3.0]}},
@@ -159,7 +201,7 @@ def test_killed_sweep_resumes_without_recomputing(tmp_path):
     proc.kill()
     proc.wait()
     finished = len(list((tmp_path / "points").glob("point-*.nc")))
-    assert 2 <= finished < 6
+    assert finished == 2
     out = subprocess.run([sys.executable, str(script), "resume"], capture_output=True, text=True, check=True)
     computed, loaded, t = out.stdout.split(maxsplit=2)
     assert (int(computed), int(loaded)) == (6 - finished, finished)
