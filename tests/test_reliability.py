@@ -8,7 +8,6 @@ import stat
 import subprocess
 import sys
 import textwrap
-import time
 import warnings
 
 import numpy as np
@@ -191,17 +190,69 @@ def test_replacing_a_file_keeps_its_mode_and_writes_through_a_symlink(tmp_path):
     assert sorted(p.name for p in elsewhere.iterdir()) == ["run.nc"]  # no temporary file left
 
 
+#: hooks that make a ``python -m polyseg_mol`` child print a line on stdout at one moment of its work, so
+#: that a test signals it then (an event) rather than after a sleep that machine load can make too short
+ANNOUNCE = {
+    # the explicit stepper's first advance: the run is solving
+    "stepping": """
+        from polyseg_mol.integrators import _tvd
+        advance = _tvd.ExplicitTVD.advance
+        def announced(self, *args):
+            if not getattr(self, "_announced", False):
+                self._announced = True
+                print("stepping", flush=True)
+            return advance(self, *args)
+        _tvd.ExplicitTVD.advance = announced
+    """,
+    # the diffrax program's XLA compile is about to start (one long XLA call, no signal handler inside)
+    "compiling": """
+        from polyseg_mol.integrators.diffrax import _program
+        lowered = _program.lowered
+        class Announced:
+            def __init__(self, low):
+                self.low = low
+            def compile(self):
+                print("compiling", flush=True)
+                return self.low.compile()
+        _program.lowered = lambda *args, **kwargs: Announced(lowered(*args, **kwargs))
+    """,
+    # the output's temporary file exists: the netCDF write is starting
+    "writing": """
+        from polyseg_mol.io import _files
+        temporary_beside = _files.temporary_beside
+        def announced(*args, **kwargs):
+            name = temporary_beside(*args, **kwargs)
+            print("writing", flush=True)
+            return name
+        _files.temporary_beside = announced
+    """,
+}
+
+
+def cli_announcing(moment, args):
+    """``python -m polyseg_mol args`` in a child that prints ``moment`` on stdout when it gets there
+    (:data:`ANNOUNCE`); returns the process once it has."""
+    child = textwrap.dedent(ANNOUNCE[moment]) + textwrap.dedent("""
+        import sys
+        from polyseg_mol.__main__ import console
+        sys.argv = ["polyseg", *sys.argv[1:]]
+        raise SystemExit(console())
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", child, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    line = proc.stdout.readline()  # blocks until the moment, or '' if the child ended first
+    assert line == f"{moment}\n", (line, proc.wait(), proc.stderr.read()[-2000:])
+    return proc
+
+
 @pytest.mark.parametrize("signum, code, word",
                          [(signal.SIGTERM, 143, "terminated"), (signal.SIGINT, 130, "interrupted")])
 def test_a_signal_during_a_run_ends_the_cli_with_a_message_and_the_old_file_untouched(tmp_path, signum, code, word):
     out = tmp_path / "r.nc"
     out.write_bytes(b"old")
-    cmd = [sys.executable, "-m", "polyseg_mol", "run", "paper-fig2", "--set", "grid.nz=200", "--set", "sizes.ns=40",
-           "--out", str(out)]  # tvd: about a minute on 2 cores
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(4.0)
-    assert proc.poll() is None  # still solving
-    proc.send_signal(signum)
+    proc = cli_announcing("stepping", ["run", "paper-fig2", "--set", "grid.nz=200", "--set", "sizes.ns=40",
+                                       "--out", str(out)])  # tvd: about a minute on 2 cores
+    proc.send_signal(signum)  # at its first steps
     _, err = proc.communicate(timeout=20)
     assert proc.returncode == code and f"polyseg: error: {word}" in err and "Traceback" not in err, err[-500:]
     assert out.read_bytes() == b"old" and sorted(p.name for p in tmp_path.iterdir()) == ["r.nc"]
@@ -213,12 +264,9 @@ def test_ctrl_c_inside_a_compiled_diffrax_program_ends_the_cli_at_once(tmp_path)
     ends without interpreter finalisation, which would abort (SIGABRT, ``terminate called ...``) when
     the XLA call returns into the finalising interpreter, as it often did on loaded CPUs."""
     out = tmp_path / "r.nc"
-    cmd = [sys.executable, "-m", "polyseg_mol", "run", "paper-fig2", "--method", "diffrax-tsit5", "--no-cache",
-           "--set", "grid.nz=300", "--out", str(out)]  # well over a minute, most of it in XLA
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(10.0)  # imports done: compiling or solving, each one XLA call
-    assert proc.poll() is None
-    proc.send_signal(signal.SIGINT)
+    proc = cli_announcing("compiling", ["run", "paper-fig2", "--method", "diffrax-tsit5", "--no-cache",
+                                        "--set", "grid.nz=300", "--out", str(out)])  # well over a minute
+    proc.send_signal(signal.SIGINT)  # as the XLA compile starts
     _, err = proc.communicate(timeout=30)  # measured: 0.4 to 0.6 s after the signal (before: still running at 40 s)
     assert proc.returncode == 130 and "polyseg: error: interrupted" in err and "Traceback" not in err, err[-500:]
     assert list(tmp_path.iterdir()) == []
@@ -249,12 +297,9 @@ def test_a_signal_during_the_write_leaves_the_old_file_and_no_temporary_file(tmp
     """phi of 2000 x 200 cells at 51 outputs (163 MB): the signal lands while the file is written."""
     out = tmp_path / "r.nc"
     out.write_bytes(b"old")
-    cmd = [sys.executable, "-m", "polyseg_mol", "run", "paper-fig2", "--set", "grid.nz=2000", "--set", "sizes.ns=200",
-           "--set", "time.t_end=1e-6", "--out", str(out)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    while proc.poll() is None and not list(tmp_path.glob(".r.nc.*.tmp")):
-        time.sleep(0.005)
-    proc.send_signal(signum)
+    proc = cli_announcing("writing", ["run", "paper-fig2", "--set", "grid.nz=2000", "--set", "sizes.ns=200",
+                                      "--set", "time.t_end=1e-6", "--out", str(out)])
+    proc.send_signal(signum)  # as the write into the temporary file starts
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == code and "Traceback" not in err, err[-500:]
     assert out.read_bytes() == b"old" and sorted(p.name for p in tmp_path.iterdir()) == ["r.nc"]
