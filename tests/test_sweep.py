@@ -21,11 +21,6 @@ def crash(result):
     os._exit(7)
 
 
-def slow_sbar(result):
-    time.sleep(0.3)
-    return result.sbar[-1]
-
-
 def without_timing(ds):
     out = ds.drop_vars(["wall_time", "compile_time", "peak_rss_mb"])
     out.attrs = {}
@@ -129,7 +124,8 @@ def test_ragged_and_non_numeric_list_values_are_coordinates():
     dims, values, attrs = sizes["sizes__values_values"]
     assert dims == ("point", "sizes__values_item") and attrs["key"] == "sizes.values"
     np.testing.assert_array_equal(values, [[0.5, 1.0, np.nan], [0.3, 0.6, 1.0]])
-    layers = [[{"top": 0.5, "fractions": [1, 0]}, {"top": 1.0, "fractions": [0, 1]}], [{"top": 1.0, "fractions": [1, 0]}]]
+    layers = [[{"top": 0.5, "fractions": [1, 0]}, {"top": 1.0, "fractions": [0, 1]}],
+              [{"top": 1.0, "fractions": [1, 0]}]]
     coords = coordinates("mixture.layers", layers, "mixture__layers", own_dimension=True)
     assert coords["mixture__layers"][1].tolist() == [0, 1]
     assert coords["mixture__layers_values"][0] == "mixture__layers"  # JSON text: no numbers to tabulate
@@ -138,8 +134,8 @@ def test_ragged_and_non_numeric_list_values_are_coordinates():
     ds = pm.sweep(scene, {"sizes.values": [[0.5, 1.0], [0.4, 1.0]], "method": ["tvd", "cvode"]}, zip=True,
                   outputs=["t_final"], workers=0)
     frame = point_table(ds)  # what polyseg sweep prints and writes as CSV: the values as text again
-    assert frame["sizes__values"].tolist() == ["[0.5, 1.0]", "[0.4, 1.0]"] and frame["method"].tolist() == ["tvd",
-                                                                                                           "cvode"]
+    assert frame["sizes__values"].tolist() == ["[0.5, 1.0]", "[0.4, 1.0]"]
+    assert frame["method"].tolist() == ["tvd", "cvode"]
 
 
 def test_resume_recomputes_only_missing_points(in_process, tmp_path):

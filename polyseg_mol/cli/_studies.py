@@ -159,6 +159,7 @@ def _save(study, nc, csv, plot) -> int:
 def cmd_sweep(args) -> int:
     from ..studies import sweep
     from ..studies._protocol import format_table
+    from ..studies._sweep import point_table
 
     scene = scene_from(args)
     vary = _parse_vary(args.vary)
@@ -172,8 +173,7 @@ def cmd_sweep(args) -> int:
     ds = sweep(scene, vary, method=args.method or "tvd", outputs=outputs, zip=args.zip, workers=args.workers,
                scheduler=args.scheduler, timeout=args.timeout, store=store, resume=args.resume,
                progress=not args.quiet, **_solve_options(args))
-    scalars = [v for v in ds.data_vars if ds[v].dims == ds.status.dims]
-    frame = ds[scalars].to_dataframe().reset_index()
+    frame = point_table(ds)
     if not args.quiet:
         print(format_table(frame))
         print(f"points: {ds.status.size} ({ds.attrs['computed']} computed, {ds.attrs['loaded']} loaded from "

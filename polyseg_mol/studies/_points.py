@@ -6,13 +6,22 @@ A swept name is a scene key (dotted, ``"physics.C"``, or a plain field,
 (``cfl``, ``max_steps``, ``backend``, ...).  Values are numbers, strings,
 booleans or lists (e.g. ``sizes.values``); a solve setting of None is left
 unset for that point (zipped lists can mix methods that take rtol or cfl).
+
+In the sweep's dataset a swept name is a variable name that xarray's
+attribute access takes: each dot becomes two underscores
+(:func:`dimension_name`: ``physics.C`` -> ``physics__C``, so that
+``ds.physics__C`` works), the dotted name kept in the coordinate's ``key``
+attribute.  :func:`coordinates` gives a swept name's coordinates.
 """
 
 from __future__ import annotations
 
 import itertools
 import json
+import math
 from dataclasses import dataclass
+
+import numpy as np
 
 from ..integrators import METHODS, get_integrator
 from ..problem._fields import _DOTTED, _PATHS
@@ -41,6 +50,64 @@ def label(value) -> str | float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return value if isinstance(value, str) else json.dumps(value)
     return value
+
+
+def dimension_name(name: str) -> str:
+    """The dataset name of swept ``name``: each dot as two underscores (``physics.C`` -> ``physics__C``)."""
+    return name.replace(".", "__")
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
+def _numeric_array(value):
+    """``value`` (a number or a nested list of them) as a float array, or None if it is not one."""
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return None
+    return array if array.dtype == float else None
+
+
+def coordinates(name: str, values: list, dim: str, own_dimension: bool) -> dict:
+    """The coordinates ``{var: (dims, values, attrs)}`` of swept ``name`` over ``values``, on ``dim``.
+
+    Scalars (numbers, strings, booleans; None as NaN among numbers) are one
+    coordinate :func:`dimension_name` ``(name)``.  List values (``sizes.values``,
+    ``mixture.fractions``) are the coordinate ``<var>_values`` over ``dim`` and
+    ``<var>_item`` (more dimensions ``<var>_item1`` ... for lists of lists),
+    shorter lists padded with NaN; values that are no lists of numbers
+    (``mixture.layers``) are their JSON text there.  A list-valued name with a
+    dimension of its own (``own_dimension``, a product sweep) also has the
+    coordinate ``<var>``: the index ``0 ... n-1`` of its values.  Each
+    coordinate's ``key`` attribute is the dotted ``name``.
+    """
+    var = dimension_name(name)
+    attrs = {"key": name}
+    if not any(isinstance(v, (list, tuple, dict)) for v in values):
+        if all(_is_number(v) or v is None for v in values) and any(v is not None for v in values):
+            array = np.array([math.nan if v is None else v for v in values])
+        elif all(isinstance(v, (bool, np.bool_)) for v in values):
+            array = np.array(values, dtype=bool)
+        else:
+            array = np.array([label(v) for v in values], dtype=object)
+        return {var: (dim, array, attrs)}
+    arrays = [_numeric_array(v) for v in values]
+    if all(a is not None for a in arrays) and len({a.ndim for a in arrays}) == 1 and arrays[0].ndim > 0:
+        shape = tuple(max(a.shape[d] for a in arrays) for d in range(arrays[0].ndim))
+        table = np.full((len(values), *shape), math.nan)
+        for k, a in enumerate(arrays):
+            table[(k, *(slice(0, n) for n in a.shape))] = a
+        items = tuple(f"{var}_item" + (str(d) if d else "") for d in range(len(shape)))
+        out = {f"{var}_values": ((dim, *items), table, {**attrs, "comment": "shorter lists padded with NaN"})}
+    else:
+        out = {f"{var}_values": (dim, np.array([json.dumps(v) for v in values], dtype=object),
+                                 {**attrs, "comment": "each value as JSON text"})}
+    if own_dimension:
+        out = {var: (dim, np.arange(len(values)), {**attrs, "comment": f"index of the value in {var}_values"}),
+               **out}
+    return out
 
 
 @dataclass(frozen=True)

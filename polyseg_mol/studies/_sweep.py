@@ -8,7 +8,7 @@ import numpy as np
 
 from ..problem._scene import Scene
 from ._executors import executor as make_executor
-from ._points import expand, label
+from ._points import coordinates, dimension_name, expand
 from ._store import PointStore
 from ._worker import check_quantities
 
@@ -127,17 +127,43 @@ def sweep(scene, vary, *, method="tvd", outputs=None, zip=False, workers=None, s
                     attrs={"computed": len(todo), "loaded": loaded, "executor": run.name})
 
 
+def point_table(ds):
+    """A sweep's per-point scalars as a ``pandas.DataFrame``, one row per point (what ``polyseg sweep`` prints).
+
+    A column per swept name (list values as their JSON text, from the
+    ``<name>_values`` coordinate), then the status, message, statistics and
+    scalar quantities.
+    """
+    import json
+
+    scalars = [v for v in ds.data_vars if ds[v].dims == ds.status.dims]
+    frame = ds[scalars].to_dataframe().reset_index()
+    for name in ds.coords:
+        coord = ds[name]
+        if not (str(name).endswith("_values") and "key" in coord.attrs):
+            continue
+        var, dim = str(name)[: -len("_values")], coord.dims[0]
+        if coord.ndim == 1:
+            texts = [str(v) for v in coord.values]
+        else:
+            texts = [json.dumps([x for x in row.tolist() if x == x] if row.ndim == 1 else row.tolist())
+                     for row in coord.values]
+        column = [texts[int(i)] for i in (frame[dim] if dim in frame else range(len(frame)))]
+        if var in frame:
+            frame[var] = column
+        else:
+            frame.insert(1, var, column)
+    return frame
+
+
 def _dataset(scene, names, axes, points, records, quantities, zipped, method, attrs):
     import xarray as xr
 
-    if zipped:
-        dims = ("point",)
-        shape = (len(points),)
-        coords = {n: ("point", [label(v) for v in values]) for n, values in zip(names, axes, strict=True)}
-    else:
-        dims = tuple(names)
-        shape = tuple(len(v) for v in axes)
-        coords = {n: (n, [label(v) for v in values]) for n, values in zip(names, axes, strict=True)}
+    dims = ("point",) if zipped else tuple(dimension_name(n) for n in names)
+    shape = (len(points),) if zipped else tuple(len(v) for v in axes)
+    coords = {}
+    for n, values in zip(names, axes, strict=True):
+        coords.update(coordinates(n, values, "point" if zipped else dimension_name(n), own_dimension=not zipped))
     where = [p.index for p in points]
 
     def gather(fn, dtype, fill, extra=()):
