@@ -10,6 +10,18 @@ the time it reached and, at its pace over its last ten seconds, the time it
 needed: a worker under a timeout reports its point's progress once a
 second), and the worker is replaced; the other points go on.  A worker keeps its imports
 and compiled programs from point to point.
+
+The local pool is this module's own rather than pebble's or loky's: each
+worker has its own pipe, which carries its point's progress reports as well
+as its results and its "ready" (imports done, so a timeout counts the
+point's own time).  pebble's ``ProcessPool`` has per-task timeouts and
+replaces dead workers, but a running task has no channel to the parent, so
+the reports would share one ``multiprocessing.Queue``, which a worker killed
+while writing to it (what a timeout does to the very workers that report)
+can leave corrupted for the others; and a worker that dies while starting
+(the missing ``__main__`` guard) ends as "All workers expired", without its
+exit status.  loky cannot stop a running task: a timeout would mean
+restarting the whole pool.
 """
 
 from __future__ import annotations
