@@ -298,6 +298,12 @@ class Result:
     def from_dataset(cls, ds) -> Result:
         """The result that :meth:`to_dataset` gave ``ds``; its model is rebuilt from the scene.
 
+        The scene, method, ``t``, ``phi``, statistics (NaN, or ``"n/a"`` in
+        older files, as None), options, steady times and compile times are
+        the stored ones; the derived variables and ``invariant_*`` are not
+        read, since the result computes them from ``phi`` again, to the same
+        values.
+
         Parameters
         ----------
         ds : xarray.Dataset or polyseg_mol.io.DatasetParts

@@ -43,15 +43,16 @@ def package_version() -> str:
 def provenance(attrs: dict) -> dict:
     """``attrs`` with the CF global attributes added where it lacks them.
 
-    ``history`` gains a line ``<date_created> polyseg_mol <version>: written
-    (<source>)`` in front of any history ``attrs`` already has, as CF asks.
+    ``history`` gains a line ``<date_created> polyseg_mol <version>: <what>``
+    (the dataset's ``title``, else its ``source``) in front of any history
+    ``attrs`` already has, as CF asks.
     """
     created = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
     version = package_version()
     out = {"Conventions": CONVENTIONS, "polyseg_mol_version": version, **attrs}
     out.setdefault("source", "polyseg_mol")
     out.setdefault("date_created", created)
-    line = f"{created} polyseg_mol {version}: written ({out['source']})"
+    line = f"{created} polyseg_mol {version}: {out.get('title') or out['source']}"
     out["history"] = line if not attrs.get("history") else f"{line}\n{attrs['history']}"
     return out
 
