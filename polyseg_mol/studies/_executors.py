@@ -15,13 +15,15 @@ The local pool is this module's own rather than pebble's or loky's: each
 worker has its own pipe, which carries its point's progress reports as well
 as its results and its "ready" (imports done, so a timeout counts the
 point's own time).  pebble's ``ProcessPool`` has per-task timeouts and
-replaces dead workers, but a running task has no channel to the parent, so
-the reports would share one ``multiprocessing.Queue``, which a worker killed
-while writing to it (what a timeout does to the very workers that report)
-can leave corrupted for the others; and a worker that dies while starting
-(the missing ``__main__`` guard) ends as "All workers expired", without its
-exit status.  loky cannot stop a running task: a timeout would mean
-restarting the whole pool.
+replaces dead workers, but gives a running task no channel to the parent:
+the reports would need one beside it, either a ``multiprocessing.Queue``
+shared by the workers, which a worker killed while writing to it (what a
+timeout does to the very workers that report) can leave corrupted for the
+others, or a pipe handed over with each task, bookkeeping much like this
+pool's own; and a worker that dies while starting (the missing ``__main__``
+guard) ends the pool as "All workers expired", without its exit status.
+loky cannot stop a running task: a timeout would mean restarting the whole
+pool.
 """
 
 from __future__ import annotations
