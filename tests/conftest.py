@@ -13,8 +13,14 @@ import tempfile
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 import polyseg_mol as pm
+
+# Property-based tests (test_properties.py) draw the same examples on every run, CI included:
+# derandomised, no example database, no per-example deadline (the first solve of a method loads it).
+settings.register_profile("polyseg", derandomize=True, database=None, deadline=None, print_blob=True)
+settings.load_profile("polyseg")
 
 # Compiled programs go to a cache of this session's own, never the user's (tests that count
 # cache hits use directories of their own).
