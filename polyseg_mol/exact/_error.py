@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model._physics import Physics
-from ._steady import check_steady
+from ._steadiness import check_steady
 
 QUANTITIES = ("phi", "sbar")
 TIME_MATCH = 1e-12
@@ -112,7 +112,7 @@ def error(reference, result, *, quantity: str = "phi", times=None) -> ErrorNorms
         the compared outputs: its steady criterion (``Result.steady_criterion``)
         must be at most its ``steady_tol`` where it was asked to stop at a
         steady state (1 % over it allowed), else at most 1e-8
-        (:func:`~polyseg_mol.exact._steady.steady_threshold` says why).
+        (:func:`~polyseg_mol.exact._steadiness.steady_threshold` says why).
     """
     if quantity not in QUANTITIES:
         raise ValueError(f"quantity: must be one of {', '.join(QUANTITIES)}, got {quantity!r}")

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..exact._error import check_norm, largest_norm
-from ..exact._steady import check_steady
+from ..exact._steadiness import check_steady
 from ..integrators import get_integrator
 from ._protocol import Study
 from ._sweep import STAT_NAMES, sweep

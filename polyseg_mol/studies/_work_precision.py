@@ -175,7 +175,7 @@ def _settings(methods, settings, atol_ratio):
 
 def _check_points_steady(scene, ds, plan, steady_tol):
     """Refuse to compare a point that is not at a steady state with the exact steady state."""
-    from ..exact._steady import check_steady
+    from ..exact._steadiness import check_steady
     from ..model._model import Model
 
     model = Model.from_scene(scene)
