@@ -76,7 +76,17 @@ def solve(scene, method: str = "tvd", t_eval=None, rtol=None, atol=None, *,
         accuracy from ``cfl`` and reject tolerances.
     steady_tol : float, optional
         Stop as soon as ``int int |dphi/dt| dz ds <= steady_tol`` (paper
-        section 4.3); the crossing time is ``Result.t_steady``.
+        section 4.3); the crossing time is ``Result.t_steady``.  A run that
+        ends at ``t_end`` without reaching it issues one
+        :class:`SteadyStateNotReached` warning naming the smallest criterion
+        it reached and when: the floor this method resolves at these
+        settings, below which the criterion is the method's own error and
+        not the physics (a ``steady_tol`` near it gives a steady time that
+        depends on the method).  No value is refused up front: the floor
+        depends on the method, its tolerances and the scene (an estimate
+        from ``atol`` alone would refuse runs that succeed, or pass runs
+        whose stage errors level off far above it), so the run itself
+        names it.
     progress : callable, optional
         Called during the run (this run's only) as ``progress(t)``, or as
         ``progress(t, dt)`` when it takes two arguments: ``dt`` is the last
@@ -96,6 +106,28 @@ def solve(scene, method: str = "tvd", t_eval=None, rtol=None, atol=None, *,
     SolverError
         The integrator could not reach the end time.
     """
+    result = _solve(scene, method, t_eval, rtol, atol, steady_tol, progress, options)
+    if steady_tol is not None and result.t_steady is None:
+        _not_reached("solve", result.options["steady_tol"], *_closest(result),
+                     "Result.t_steady is None (a criterion that levels off above steady_tol is this method's "
+                     "error floor at these settings: loosen steady_tol or tighten the method's accuracy)")
+    return result
+
+
+def _closest(result):
+    """``(t_end, smallest criterion, when, where)`` of a run that did not reach its ``steady_tol``:
+    the loop's value at the steps' ends, else (a compiled diffrax solve) the outputs'.  Such a run
+    ends at the scene's ``t_end``."""
+    t_end = float(result.scene.t_end)
+    if result.closest_steady is not None:
+        return (t_end, *result.closest_steady, "at the steps' ends")
+    values = result.steady_criterion
+    k = int(np.argmin(values))
+    return t_end, float(values[k]), float(result.t[k]), "at the outputs"
+
+
+def _solve(scene, method, t_eval, rtol, atol, steady_tol, progress, options) -> Result:
+    """:func:`solve` without its warning that the steady state was not reached."""
     scene = _check_scene(scene)
     cls = get_integrator(method)
     t_eval = _output_times(scene, t_eval)
@@ -156,24 +188,25 @@ def segregation_time(scene_or_result, tol: float = 0.01, *, method: str = "tvd",
         t = crossing_time(r.t, values, tol)
         if math.isnan(t):
             k = int(np.argmin(values))
-            _not_reached(tol, float(r.t[-1]), float(values[k]), float(r.t[k]), "at the outputs")
+            _not_reached("segregation_time", tol, float(r.t[-1]), float(values[k]), float(r.t[k]),
+                         "at the outputs", "returning nan")
         return t
     scene = _check_scene(scene_or_result)
-    result = solve(scene, method=method, t_eval=[0.0], steady_tol=tol, **options)
+    result = _solve(scene, method, [0.0], options.pop("rtol", None), options.pop("atol", None), tol,
+                    options.pop("progress", None), options)
     if result.t_steady is None:
-        _not_reached(tol, scene.t_end, *(result.closest_steady or (None, None)), "at the steps' ends")
+        _not_reached("segregation_time", tol, *_closest(result), "returning nan")
         return math.nan
     return float(result.t_steady)
 
 
 class SteadyStateNotReached(RuntimeWarning):
-    """:func:`segregation_time` found no time: the criterion stayed above ``tol`` until ``t_end``."""
+    """The steady criterion stayed above the tolerance until ``t_end``: :func:`segregation_time` returns
+    nan, :func:`solve` a result without ``t_steady``.  The message names the smallest value reached."""
 
 
-def _not_reached(tol, t_end, value, when, where):
+def _not_reached(who, tol, t_end, value, when, where, ending):
     import warnings
 
-    closest = (f"its smallest value {where} was {value:.4g}, at t = {when:.6g}" if value is not None
-               else "this method does not report the criterion between its stops")
-    warnings.warn(f"segregation_time: the steady criterion never fell to {tol:g} by t = {t_end:g}; "
-                  f"{closest}; returning nan", SteadyStateNotReached, stacklevel=3)
+    warnings.warn(f"{who}: the steady criterion never fell to {tol:g} by t = {t_end:g}; its smallest value "
+                  f"{where} was {value:.4g}, at t = {when:.6g}; {ending}", SteadyStateNotReached, stacklevel=3)
