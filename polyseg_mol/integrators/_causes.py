@@ -13,6 +13,9 @@ from __future__ import annotations
 #: limiters, upwind recovers most of the stability set's D = 0 failures (docs/integrators.md)
 UPWIND_HINT = "set numerics.limiter = upwind (first order, nothing switches at the fronts) or add diffusion"
 
+#: the failure kinds that sharp fronts cause a Newton method
+NEWTON_KINDS = ("error_test", "convergence", "stagnation", "singular")
+
 
 def limiter(model) -> str | None:
     """The limiter of the first term that declares a :attr:`~polyseg_mol.model._term.Term.reconstruction`
@@ -45,6 +48,36 @@ def _culprits(stepper, newton: bool) -> list[str]:
 def newton_hint(stepper) -> str | None:
     """An extra suggestion for a Newton method's failure where :func:`sharp_fronts` holds, or None."""
     return UPWIND_HINT if uses_newton(stepper) and sharp_fronts(stepper.model) else None
+
+
+#: how the back ends' suggestions word the advice of a smooth limiter -> what is left without it
+_SMOOTH = "use a smooth limiter (vanalbada)"
+_WITHOUT_SMOOTH = ((f", {_SMOOTH},", ","), (f" or {_SMOOTH}", ""), (f"{_SMOOTH}, or ", "use "),
+                   (f"{_SMOOTH} or ", "use "), (f"{_SMOOTH}, ", ""))
+
+
+def without_smooth_limiter(text: str) -> str:
+    """``text`` without its advice to use a smooth limiter, the rest of the sentence kept."""
+    for old, new in _WITHOUT_SMOOTH:
+        text = text.replace(old, new)
+    return text
+
+
+def suggestion(kind: str | None, stepper, text: str) -> str:
+    """What to try after a failure of ``kind``, from the back end's suggestion ``text``.
+
+    Where a Newton method fails at sharp fronts (:func:`newton_hint`), the
+    upwind reconstruction leads: it is the one limiter that does not switch
+    branch at ``r = 0``, and it recovers the failures a smooth limiter does
+    not (fines over coarse grains without diffusion: ``ida`` fails with
+    ``vanalbada`` as with ``superbee``, and passes with ``upwind``), so the
+    smooth-limiter advice is dropped there.  It is dropped too where the run
+    already uses ``vanalbada``.
+    """
+    hint = newton_hint(stepper) if kind in NEWTON_KINDS else None
+    if hint or limiter(stepper.model) == "vanalbada":
+        text = without_smooth_limiter(text)
+    return f"{hint}; or {text}" if hint else text
 
 
 def likely_cause(kind: str, stepper) -> str:

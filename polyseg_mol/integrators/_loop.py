@@ -43,7 +43,7 @@ import numpy as np
 
 from ..errors import SolverError
 from ..model._jax import CACHE_EVENTS
-from ._causes import likely_cause, newton_hint
+from ._causes import likely_cause, suggestion
 
 #: the statistics of every run, in :attr:`RawSolution.stats` and ``Result.stats`` (module docstring)
 STAT_KEYS = ("steps", "rejected_steps", "rhs_evals", "jac_evals", "linear_solves",
@@ -53,7 +53,6 @@ NONFINITE = dict(reason="the state became NaN or infinite",
                  suggestion="lower cfl or loosen rtol/atol, use a smooth limiter (vanalbada), or check the scene",
                  kind="nonfinite")
 
-NEWTON_KINDS = ("error_test", "convergence", "stagnation", "singular")  # what an implicit method's fronts cause
 STALL_WINDOW = 100  # steps of an adaptive method over which its progress is judged
 STALL_REL = 1e-6  # mean step, relative to t, below which a method that cannot finish has stagnated
 
@@ -343,12 +342,11 @@ def _integrate(stepper, phi0, t_eval, t_end, steady_tol, progress, errors) -> Ra
         run.finish(start)
         t_fail = stepper.t if failure.t is None else failure.t
         cause = likely_cause(failure.kind, stepper) if failure.kind else None
-        hint = newton_hint(stepper) if failure.kind in NEWTON_KINDS else None
-        suggestion = f"{hint}; or {failure.suggestion}" if hint else failure.suggestion
+        advice = suggestion(failure.kind, stepper, failure.suggestion)
         step = (stepper.last_step() or last_step) if stats["steps"] else None
         summary = errors.summary()
         reason = f"{failure.reason} (after {summary} inside the run)" if summary else failure.reason
-        raise SolverError(stepper.name, float(t_fail), stats, reason, suggestion,
+        raise SolverError(stepper.name, float(t_fail), stats, reason, advice,
                           cause=cause, step=step) from failure.__cause__
     run.finish(start)
     return RawSolution(t=np.asarray(out_t, dtype=float), y=np.asarray(out_y).reshape(len(out_t), y0.size),
