@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import inspect
 import math
 
@@ -10,6 +11,7 @@ import numpy as np
 from ._result import Result
 from .errors import SceneError
 from .integrators import get_integrator
+from .io._progress import Progress, TimeBar
 from .model._model import model_and_initial_state
 from .problem._scene import Scene
 
@@ -45,15 +47,34 @@ def _output_times(scene, t_eval) -> np.ndarray:
     return t
 
 
-def _two_argument(progress):
-    """``progress`` as a callable of ``(t, dt)``."""
-    if not callable(progress):
-        raise ValueError(f"progress: must be callable as progress(t) or progress(t, dt), got {progress!r}")
-    try:
-        inspect.signature(progress).bind(0.0, 0.0)
+def _progress_callback(progress):
+    """``progress`` as given to :func:`solve`: a callable of one :class:`Progress`, True (a bar) or None."""
+    if progress is None or progress is False:
+        return None
+    if progress is True:
         return progress
-    except (TypeError, ValueError):  # one argument, or no signature to inspect (some builtins)
-        return lambda t, dt: progress(t)
+    if not callable(progress):
+        raise ValueError(f"progress: must be True (a tqdm bar), None, or a callable progress(p) of one "
+                         f"argument (a polyseg_mol.Progress), got {progress!r}")
+    try:
+        inspect.signature(progress).bind(0.0)
+    except TypeError:
+        raise ValueError(f"progress: is called with one argument, progress(p) (a polyseg_mol.Progress: the time "
+                         f"reached, a float, with p.dt, p.t_end, p.steps); {progress!r} cannot take it "
+                         f"alone") from None
+    except ValueError:  # no signature to inspect (some builtins): trusted
+        pass
+    return progress
+
+
+def _reports(progress, integrator, t_end):
+    """The integrators' ``report(t, dt)`` that hands ``progress`` one :class:`Progress` per report.
+
+    The steps so far are the integration loop's count (``integrator.run``, set before the first report).
+    """
+    def report(t, dt):
+        progress(Progress(t, dt, t_end, None if dt != dt else integrator.run.stats["steps"]))
+    return report
 
 
 def solve(scene, method: str = "tvd", t_eval=None, rtol=None, atol=None, *,
@@ -87,10 +108,17 @@ def solve(scene, method: str = "tvd", t_eval=None, rtol=None, atol=None, *,
         from ``atol`` alone would refuse runs that succeed, or pass runs
         whose stage errors level off far above it), so the run itself
         names it.
-    progress : callable, optional
-        Called during the run (this run's only) as ``progress(t)``, or as
-        ``progress(t, dt)`` when it takes two arguments: ``dt`` is the last
-        step's size (nan where a compiled diffrax solve reports only ``t``).
+    progress : callable or bool, optional
+        True draws a tqdm bar (``tqdm.auto``: a widget in a notebook, on
+        stderr elsewhere) with ``t`` of ``t_end``, the step size and the
+        steps to go.  A callable is called during this run (its own only,
+        also beside runs in other threads) as ``progress(p)``, with one
+        :class:`~polyseg_mol.Progress` ``p``: the time reached, a float,
+        whose attributes are ``p.t``, ``p.dt`` (the last step's size; nan
+        where a compiled diffrax solve reports from inside its program),
+        ``p.t_end`` and ``p.steps`` (steps so far; None where ``dt`` is
+        nan).  Always one argument: ``progress=times.append`` collects the
+        times, and ``lambda p, i=i: ...`` keeps its ``i``.
     **options
         Method options (e.g. ``cfl`` for TVD); ``polyseg methods`` and
         docs/integrators.md list them.
@@ -141,13 +169,16 @@ def _solve(scene, method, t_eval, rtol, atol, steady_tol, progress, options) -> 
         steady_tol = _check_positive("steady_tol", steady_tol)
         if scene.manufactured is not None:
             raise ValueError("steady_tol: a manufactured scene is driven by its source and has no steady state")
-    if progress is not None:
-        progress = _two_argument(progress)
+    progress = _progress_callback(progress)
     given = {**options, **({} if steady_tol is None else {"steady_tol": steady_tol})}  # Result.options
     model, phi0 = model_and_initial_state(scene)
     integrator = cls(model, **options)
     t_end = scene.t_end if steady_tol is not None else float(t_eval[-1])
-    raw = integrator.integrate(phi0, t_eval, t_end, steady_tol=steady_tol, progress=progress)
+    with contextlib.ExitStack() as stack:
+        if progress is True:
+            progress = stack.enter_context(TimeBar(t_end))
+        report = None if progress is None else _reports(progress, integrator, t_end)
+        raw = integrator.integrate(phi0, t_eval, t_end, steady_tol=steady_tol, progress=report)
     phi = raw.y.reshape(len(raw.t), model.nz, model.ns)
     stats = {k: (None if v is None else float(v) if k.endswith("time") or k == "min_phi" else int(v))
              for k, v in raw.stats.items()}

@@ -15,7 +15,7 @@ from polyseg_mol import Scene, SolverError, solve
 from polyseg_mol.cli import _main as cli
 from polyseg_mol.cli import main, parse_value
 from polyseg_mol.integrators import METHODS
-from polyseg_mol.io._progress import ProgressBar
+from polyseg_mol.io._progress import Progress, TimeBar
 from polyseg_mol.io.plotting import plot_fig2, save_figure
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -405,24 +405,46 @@ class _TTY(io.StringIO):
 
 def test_progress_bar_silent_without_tty():
     stream = io.StringIO()
-    with ProgressBar(10.0, stream, delay=0, interval=0) as bar:
-        bar(5.0)
-    assert stream.getvalue() == ""
+    with TimeBar(10.0, stream, terminal_only=True, delay=0, interval=0) as bar:
+        bar(Progress(5.0, 1e-3, 10.0, 3))
+    assert not bar.active and stream.getvalue() == ""
 
 
-def test_progress_bar_draws_on_tty_and_clears():
+def test_progress_bar_is_tqdm_on_a_tty_shows_t_dt_and_steps_to_go_and_clears():
     stream = _TTY()
-    with ProgressBar(10.0, stream, delay=0, interval=0) as bar:
-        bar(5.0)
-        assert "50.0%" in stream.getvalue()
-    assert stream.getvalue().endswith("\r")
-    with ProgressBar(10.0, stream, delay=0, interval=0) as bar:
-        bar(5.0, 1e-3)
-        assert "dt = 1.00e-03, ~5e+03 steps to go" in stream.getvalue()
+    with TimeBar(10.0, stream, terminal_only=True, delay=0, interval=0) as bar:
+        from tqdm.std import tqdm
+
+        assert isinstance(bar._bar, tqdm)
+        bar(Progress(5.0, 1e-3, 10.0, 3))
+        drawn = stream.getvalue()
+        assert drawn.endswith(" 50.0%|#####     | t = 5 / 10  dt = 1.00e-03, ~5e+03 steps to go")
+    assert stream.getvalue().endswith("\r")  # erased (tqdm's leave=False)
+    with TimeBar(10.0, stream, terminal_only=True, delay=0, interval=0) as bar:
+        bar(Progress(2.5, float("nan"), 10.0, None))  # a compiled diffrax solve: t only
+        assert stream.getvalue().endswith(" 25.0%|##5       | t = 2.5 / 10")
     quiet = _TTY()
-    with ProgressBar(10.0, quiet, enabled=False, delay=0, interval=0) as bar:
-        bar(5.0)
+    with TimeBar(10.0, quiet, enabled=False, terminal_only=True, delay=0, interval=0) as bar:
+        bar(Progress(5.0, 1e-3, 10.0, 3))
     assert quiet.getvalue() == ""
+
+
+def test_run_draws_no_bar_off_a_terminal_and_the_bar_on_one(capsys, monkeypatch):
+    """polyseg run: stderr stays empty when it is not a terminal; on one the tqdm bar gets the run's reports."""
+    import polyseg_mol.cli._main as cli_main
+
+    assert main(["run", "fig4a", "--set", "time.t_end=0.2", "--set", "grid.nz=10"]) == 0
+    assert capsys.readouterr().err == ""
+    reports = []
+
+    class Recorder(TimeBar):
+        def __call__(self, p):
+            reports.append(p)
+
+    monkeypatch.setattr(cli_main, "TimeBar", lambda t_end, **kw: Recorder(t_end, _TTY(), **kw))
+    assert main(["run", "fig4a", "--set", "time.t_end=0.2", "--set", "grid.nz=10"]) == 0
+    assert reports and all(isinstance(p, Progress) and p.t_end == 0.2 and p.dt > 0 for p in reports)
+    assert float(reports[-1]) == 0.2 and reports[-1].steps == len(reports)
 
 
 def test_run_backend_and_cache_options(capsys, tmp_path, monkeypatch):

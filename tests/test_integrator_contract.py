@@ -137,10 +137,10 @@ def test_progress_must_be_callable():
         pm.solve(pm.Scene(**SMALL), progress="yes")
 
 
-def test_progress_takes_the_step_size_when_it_takes_two_arguments():
+def test_progress_reports_carry_the_step_size():
     scene = pm.Scene(**SMALL)
     calls = []
-    pm.solve(scene, "tvd", progress=lambda t, dt: calls.append((t, dt)))
+    pm.solve(scene, "tvd", progress=lambda p: calls.append((p.t, p.dt)))
     t, dt = np.array(calls).T
     assert np.all(dt > 0) and np.allclose(np.diff(t), dt[1:])  # each call's dt is the step just taken
     one = []

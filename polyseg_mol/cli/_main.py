@@ -15,7 +15,7 @@ from pathlib import Path
 from .. import integrators as _integrators
 from .._solve import solve
 from ..errors import SceneError, SolverError
-from ..io._progress import ProgressBar
+from ..io._progress import TimeBar
 from ..problem._scene import Scene, builtin_scenes
 from . import _studies
 from ._common import add_scene_arguments, figure_file, output_file, scene_from
@@ -152,7 +152,7 @@ def _cmd_run(args) -> int:
     if out is not None and fig is not None and out.resolve() == fig.resolve():
         raise ValueError("--plot: must differ from --out")
 
-    with ProgressBar(scene.t_end, enabled=not args.quiet) as bar:
+    with TimeBar(scene.t_end, enabled=not args.quiet, terminal_only=True) as bar:
         # no callback when nothing is drawn: a compiled program with one is neither faster nor cached
         result = interruptible(lambda: solve(scene, method=args.method, rtol=args.rtol, atol=args.atol,
                                               progress=bar if bar.active else None, **options))

@@ -1,10 +1,12 @@
-"""Progress bars, drawn on a terminal only.
+"""Progress of a run and of a study: what a callback receives, and the tqdm bars that draw it.
 
-:class:`ProgressBar` is handed to :func:`polyseg_mol.solve` as
-``progress=``; the integrators call it with the current time ``t``.  Nothing
-is written unless the stream is a TTY, and only once the run has taken longer
-than ``delay`` seconds, so short runs, pipes, log files and tests see no
-output at all.  :func:`point_counter` is the studies' bar over points (tqdm).
+:class:`Progress` is the one argument of a ``progress=`` callback of
+:func:`polyseg_mol.solve`: the time the run has reached (a ``float``), with
+the last step size, the end time and the steps taken as attributes.
+:class:`TimeBar` draws those reports as a tqdm bar (``tqdm.auto``: a widget
+in a notebook, a line on stderr elsewhere); ``solve(progress=True)`` and
+``polyseg run`` use it.  :func:`point_counter` is the studies' bar over
+points.  tqdm is imported only when a bar is made.
 """
 
 from __future__ import annotations
@@ -14,6 +16,47 @@ import sys
 import time
 
 
+class Progress(float):
+    """A progress report: the time ``t`` a run has reached, as a float, with its context.
+
+    A ``progress=`` callback of :func:`polyseg_mol.solve` is called with one
+    such report, ``progress(p)``, after each step (the TVD loops and the
+    one-step adaptive methods) or every so often (the compiled loops).  It
+    compares and computes as the plain time, so ``progress=times.append``
+    collects the times; the rest is read from its attributes.
+
+    Attributes
+    ----------
+    t : float
+        The time reached (``float(p)``).
+    dt : float
+        The size of the last step; nan where a compiled diffrax solve reports
+        from inside its program (it knows ``t`` only).
+    t_end : float
+        The time the run ends at.
+    steps : int or None
+        Steps taken so far; None where ``dt`` is nan.
+    """
+
+    __slots__ = ("dt", "t_end", "steps")
+
+    def __new__(cls, t: float, dt: float, t_end: float, steps: int | None):
+        self = super().__new__(cls, t)
+        self.dt, self.t_end, self.steps = float(dt), float(t_end), steps
+        return self
+
+    @property
+    def t(self) -> float:
+        """The time reached, a plain float."""
+        return float(self)
+
+    def __reduce__(self):
+        return (Progress, (float(self), self.dt, self.t_end, self.steps))
+
+    def __repr__(self) -> str:
+        return f"Progress(t={float(self)!r}, dt={self.dt!r}, t_end={self.t_end!r}, steps={self.steps!r})"
+
+
 def _is_tty(stream) -> bool:
     try:
         return bool(stream.isatty())
@@ -21,86 +64,82 @@ def _is_tty(stream) -> bool:
         return False
 
 
-class ProgressBar:
-    """Percentage of ``t_end`` reached, redrawn in place on one line.
+def describe(p: Progress) -> str:
+    """The bar's text: ``t`` of ``t_end`` and, when the step size is known, the steps left at it."""
+    t = float(p)
+    text = f"t = {t:.4g} / {p.t_end:.4g}"
+    if p.dt > 0:
+        text += f"  dt = {p.dt:.2e}, ~{max(p.t_end - t, 0.0) / p.dt:.2g} steps to go"
+    return text
+
+
+class TimeBar:
+    """A tqdm bar over a run's time ``[0, t_end]``, fed :class:`Progress` reports.
 
     Parameters
     ----------
     t_end : float
         End time of the run (100 %).
     stream : file-like, optional
-        Where to draw; default ``sys.stderr``.  Nothing is drawn when it is not
-        a TTY (or when ``enabled`` is False).
+        Where to draw; default ``sys.stderr``.
     enabled : bool
-        Set False to switch the bar off (``--quiet``).
+        False draws nothing (``--quiet``).
+    terminal_only : bool
+        Draw only when ``stream`` is a terminal (the command line: pipes, log
+        files and tests see nothing).  ``solve(progress=True)`` draws wherever
+        it was asked to, a notebook included.
     delay : float
-        Seconds of run time before the bar first appears.
+        Seconds of run time before the bar first appears, so short runs draw nothing.
     interval : float
-        Minimum seconds between redraws.
-    width : int
-        Number of characters of the bar itself.
+        Minimum seconds between redraws; reports in between cost a clock read.
 
     Notes
     -----
-    Use it as a context manager so that the line is cleared at the end, also
-    when the run fails::
+    The bar shows the percentage of ``t_end`` and, after it, ``t`` of
+    ``t_end``, the last step size and the steps to go at that size (tqdm's
+    description, the one text field that a notebook widget shows too).  It is
+    erased when closed; use it as a context manager so that this happens
+    also when the run fails::
 
-        with ProgressBar(scene.t_end) as bar:
+        with TimeBar(scene.t_end) as bar:
             result = solve(scene, progress=bar)
     """
 
-    def __init__(self, t_end: float, stream=None, *, enabled: bool = True, delay: float = 0.5,
-                 interval: float = 0.1, width: int = 30):
+    def __init__(self, t_end: float, stream=None, *, enabled: bool = True, terminal_only: bool = False,
+                 delay: float = 0.5, interval: float = 0.1):
         self.t_end = float(t_end)
-        self.stream = sys.stderr if stream is None else stream
-        self.active = bool(enabled) and _is_tty(self.stream)
-        self.delay = delay
+        stream = sys.stderr if stream is None else stream
+        self.active = bool(enabled) and (not terminal_only or _is_tty(stream))
         self.interval = interval
-        self.width = width
-        self._start = time.perf_counter()
-        self._last = -float("inf")
-        self._drawn = False
+        self._last = -math.inf
+        self._bar = None
+        if self.active:
+            from tqdm.auto import tqdm
 
-    def __call__(self, t: float, dt: float = math.nan) -> None:
-        """Report that the run has reached time ``t`` with a last step of ``dt``.
+            self._bar = tqdm(total=self.t_end, file=stream, delay=delay, leave=False, dynamic_ncols=True,
+                             bar_format="{percentage:5.1f}%|{bar}| {desc}", mininterval=interval)
 
-        Parameters
-        ----------
-        t : float
-            Current time of the integrator.
-        dt : float, optional
-            Size of the last step; when given, the line shows it and the steps
-            that remain at that size.
-        """
-        if not self.active:
+    def __call__(self, p: Progress) -> None:
+        """Show report ``p`` (a :class:`Progress`, or a plain time)."""
+        bar = self._bar
+        if bar is None:
             return
         now = time.perf_counter()
-        if now - self._start < self.delay or now - self._last < self.interval:
+        if now - self._last < self.interval:
             return
         self._last = now
-        frac = min(max(float(t) / self.t_end, 0.0), 1.0) if self.t_end > 0 else 1.0
-        filled = int(round(frac * self.width))
-        bar = "#" * filled + "-" * (self.width - filled)
-        line = f"\r[{bar}] {100 * frac:5.1f}%  t = {float(t):.4g} / {self.t_end:.4g}"
-        if dt > 0:
-            line += f"  dt = {dt:.2e}, ~{max(self.t_end - t, 0.0) / dt:.2g} steps to go"
-        self._write(line)
-        self._drawn = True
+        if not isinstance(p, Progress):
+            p = Progress(p, math.nan, self.t_end, None)
+        bar.set_description_str(describe(p), refresh=False)
+        bar.update(min(max(float(p), 0.0), self.t_end) - bar.n)
 
     def close(self) -> None:
-        """Erase the bar's line, if one was drawn."""
-        if self._drawn:
-            self._write("\r" + " " * (self.width + 80) + "\r")
-            self._drawn = False
+        """Erase the bar, if one was drawn."""
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
 
-    def _write(self, text: str) -> None:
-        try:
-            self.stream.write(text)
-            self.stream.flush()
-        except (OSError, ValueError):  # closed or broken stream: stop drawing
-            self.active = False
-
-    def __enter__(self) -> ProgressBar:
+    def __enter__(self) -> TimeBar:
         return self
 
     def __exit__(self, *exc) -> None:
