@@ -1,5 +1,15 @@
 """polyseg_mol: the polydisperse size-segregation model of Marks, Rognon & Einav (2012)
-solved by the method of lines."""
+solved by the method of lines.
+
+Solver decisions (the back end ``backend="auto"`` chose and why, programs
+loaded from or compiled past the persistent cache, cache directories
+turned off) are logged to the ``polyseg_mol`` logger and its children
+(``polyseg_mol.integrators``, ``polyseg_mol.cache``); the package installs
+no handler but a ``NullHandler``: ``logging.basicConfig(level=logging.INFO)``
+shows them.
+"""
+
+import logging
 
 from . import cache, exact, reductions
 from ._result import Result, load
@@ -12,6 +22,8 @@ from .problem import Layer, Scene, builtin_scenes
 from .studies import convergence, stability, sweep, work_precision
 
 __version__ = "0.1.0"
+
+logging.getLogger(__name__).addHandler(logging.NullHandler())
 
 __all__ = ["LIMITERS", "METHODS", "Grid", "Layer", "Model", "Progress", "Result", "Scene", "SceneError", "SizeClasses",
            "SolverError", "SteadyStateNotReached", "builtin_scenes", "cache", "exact", "load", "reductions",

@@ -33,6 +33,7 @@ from there.
 
 from __future__ import annotations
 
+import logging
 import os
 import sys
 import tempfile
@@ -52,6 +53,7 @@ TAG_TEXT = ("Signature: 8a477f597d28d172789f06886806bc55\n"
 
 _configured: list = []  # [path or None] once configure() was called
 _warned: set = set()  # unusable directories already warned about in this process
+log = logging.getLogger(__name__)  # where the cache points when JAX is set up (INFO), an unusable one (WARNING)
 
 
 def _default() -> str:
@@ -138,7 +140,10 @@ def apply() -> None:
                 source = "configured" if _configured else ENV if ENV in os.environ else "the default"
                 warnings.warn(f"cache directory {path!r} ({source}) cannot be used: {reason}; compiled programs "
                               f"are not cached (set {ENV} to a writable directory, or to 'off')", stacklevel=2)
+                log.warning("cache directory %r (%s) cannot be used: %s; the persistent cache is off",
+                            path, source, reason)
             path = None
+    log.info("persistent cache of compiled programs: %s", path if path is not None else "off")
     compilation_cache.reset_cache()
     jax.config.update("jax_enable_compilation_cache", path is not None)
     jax.config.update("jax_compilation_cache_dir", path)

@@ -8,10 +8,13 @@ loading its programs, which is more than a whole solve of a small system
 costs.  ``backend="auto"`` therefore uses numpy below
 :data:`JAX_FROM_UNKNOWNS` unknowns and JAX from there on; ``"numpy"`` and
 ``"jax"`` force either.  ``docs/integrators.md`` gives the measurements
-behind the switch.
+behind the switch.  The choice and its reason are logged (``INFO`` on the
+``polyseg_mol.integrators._backend`` logger) when ``auto`` made it.
 """
 
 from __future__ import annotations
+
+import logging
 
 from ..model._jax import compiled
 from ._options import Choice
@@ -21,6 +24,8 @@ JAX_FROM_UNKNOWNS = 100_000
 
 #: values of the ``backend`` option
 BACKENDS = ("auto", "numpy", "jax")
+
+log = logging.getLogger(__name__)
 
 
 def backend_option() -> Choice:
@@ -35,10 +40,16 @@ def resolve(model, requested: str) -> str:
     A manufactured scene's forcing is evaluated with numpy, so ``auto`` picks numpy for it.
     """
     if requested != "auto":
+        log.debug("backend %r, as requested", requested)
         return requested
     if model.forcing is not None:
+        log.info("backend='auto' chose numpy: a manufactured scene's forcing is evaluated with numpy")
         return "numpy"
-    return "jax" if model.n_unknowns >= JAX_FROM_UNKNOWNS else "numpy"
+    n = model.n_unknowns
+    chosen = "jax" if n >= JAX_FROM_UNKNOWNS else "numpy"
+    log.info("backend='auto' chose %s: %d unknowns (nz x ns) %s JAX_FROM_UNKNOWNS = %d", chosen, n,
+             ">=" if chosen == "jax" else "<", JAX_FROM_UNKNOWNS)
+    return chosen
 
 
 def rhs_function(model, backend: str, run, y0):

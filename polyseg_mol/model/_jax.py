@@ -10,8 +10,11 @@ compilation; each model holds them bound to its own values.
 from __future__ import annotations
 
 import functools
+import logging
 
 from ._operators import PREFIX_SUMS
+
+log = logging.getLogger(__name__)  # the persistent cache's hits and misses, at DEBUG
 
 SCAN_BELOW = 128  # classes below which XLA gets a prefix scan instead of its cumsum
 
@@ -24,6 +27,7 @@ def _count_cache_event(event, **kwargs):
     key = _EVENTS.get(event)
     if key is not None:
         CACHE_EVENTS[key] += 1
+        log.debug("persistent cache: %s", "program loaded" if key == "cache_hits" else "program compiled")
 
 
 @functools.cache
