@@ -180,3 +180,45 @@ def test_error_refuses_mismatches():
         exact.error(R, result, times=[0.15])
     with pytest.raises(ValueError, match="quantity"):
         exact.error(R, result, quantity="mass")
+
+
+@pytest.mark.parametrize("C", [1.0, 2.5])
+def test_walls_start_shocks_from_pure_layers_when_their_states_are_mixed(C):
+    """No grains cross the walls, so a mixed lower state grows a layer of pure fines on the base and a mixed
+    upper state one of pure coarse grains under the surface, each behind a shock at the hand flux's
+    Rankine-Hugoniot speed; the solution holds until the first two waves meet."""
+    lower, upper = 0.8, 0.3
+    R = exact.riemann(two_states(lower, upper, C=C))
+    base, surface = -hand_flux(lower, C) / (1 - lower), hand_flux(upper, C) / upper
+    assert R.wall_waves == pytest.approx((base, surface), rel=1e-12)
+    assert base == pytest.approx(2 * C / 3) and surface == pytest.approx(-7 * C / 17)
+    (shock,) = R.waves
+    assert R.valid_until == pytest.approx(min(0.5 / (base - shock), 0.5 / (shock - surface)), rel=1e-12)
+    t = 0.9 * R.valid_until
+    z = np.array([0.99 * base * t, 1.01 * base * t, 0.5 + shock * t - 0.01, 0.5 + shock * t + 0.01,
+                  0.99 * (1 + surface * t), 1.01 * (1 + surface * t)])
+    np.testing.assert_array_equal(R.phi(z, t)[:, 0], [1.0, lower, lower, upper, upper, 0.0])
+    averages = R.cell_averages(1000, t)[:, 0]
+    assert averages.mean() == pytest.approx((lower + upper) / 2, abs=1e-14)  # no fines cross a wall
+    # piecewise constant: the averages are the point values but in the three cells that hold a shock
+    assert np.count_nonzero(np.abs(averages - R.phi((np.arange(1000) + 0.5) / 1000, t)[:, 0]) > 1e-12) <= 3
+    # one mixed state alone: the walls' layers meet each other first
+    uniform = exact.riemann(two_states(0.6, 0.6, C=C))
+    assert uniform.valid_until == pytest.approx(1 / (-hand_flux(0.6, C) / 0.4 - hand_flux(0.6, C) / 0.6))
+
+
+def test_runs_of_mixed_states_converge_to_the_exact_solution_with_its_wall_layers():
+    """0.8 fines below 0.3 (C = 1, t = 0.4): the run's bottom cell is pure fines, as in the exact solution,
+    and the L1 error falls at first order in dz (three shocks; the exact solution without the walls' layers
+    left it at 0.206 on every grid)."""
+    t, l1 = 0.4, {}
+    for nz in (50, 100, 200, 400):
+        scene = two_states(0.8, 0.3, nz=nz, t_end=t, outputs=[0.0, t])
+        run = pm.solve(scene, "tvd")
+        R = exact.riemann(scene)
+        for cell, pure in ((0, 1.0), (-1, 0.0)):
+            assert R.cell_averages(nz, t)[cell, 0] == pytest.approx(pure, abs=1e-14)
+            assert run.phi[-1][cell, 0] == pytest.approx(pure, abs=1e-4)
+        l1[nz] = exact.error(R, run, times=[t]).l1
+    assert all(0.1 < nz * e < 0.4 for nz, e in l1.items()), l1  # measured 0.19 to 0.33
+    assert l1[50] / l1[400] > 4, l1  # measured 5.0: order 0.77 over the three halvings, shocks' phase noise

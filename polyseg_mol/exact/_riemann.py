@@ -14,13 +14,27 @@ the flux is convex.  For two states ``lower`` (below ``z0``) and ``upper``
 
 which for a convex flux is a rarefaction fan ``Phi = (f')^{-1}(xi)``
 (``sbar = sqrt(s_a s_b / (1 + xi / C))``) between the states' speeds, or a
-shock at the Rankine-Hugoniot speed.  It holds until the first wave reaches
-a wall (:attr:`RiemannSolution.valid_until`).  As ``s_a -> s_b`` the flux
-becomes Gray & Thornton's (2005) ``-q Phi (1 - Phi)``, ``q = C (s_b - s_a) / s_b``.
+shock at the Rankine-Hugoniot speed.  As ``s_a -> s_b`` the flux becomes
+Gray & Thornton's (2005) ``-q Phi (1 - Phi)``, ``q = C (s_b - s_a) / s_b``.
+
+The walls start waves too.  No grains cross the base or the free surface, so
+the state against a wall must carry no flux (``Phi = 0`` or ``1``); the fines
+sink (``f < 0``), so a layer of pure fines forms on the base and one of pure
+coarse grains under the surface, each bounded by the shock of the Riemann
+problem of the pure state against the adjacent one:
+
+    base:     Phi = 1 below lower,  speed -f(lower) / (1 - lower) >= 0,
+    surface:  upper below Phi = 0,  speed  f(upper) / upper       <= 0,
+
+both zero (no layer) where the adjacent state is pure: it carries no flux
+already.  The three solutions side by side are exact until two of their
+waves meet, or a wave reaches a wall that sends none
+(:attr:`RiemannSolution.valid_until`).
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -31,7 +45,7 @@ from ..model._physics import Physics
 
 
 class RiemannSolution:
-    """The exact solution of a two-state bimixture problem, until a wave reaches a wall.
+    """The exact solution of a two-state bimixture problem, until two of its waves meet.
 
     Parameters
     ----------
@@ -44,9 +58,14 @@ class RiemannSolution:
     Attributes
     ----------
     valid_until : float
-        Time at which the first wave reaches a wall (inf if none moves).
+        Time at which two waves first meet, or a wave first reaches a wall
+        that sends none (inf if none ever do).
     waves : tuple of float
-        Speeds of the fan's edges, or of the shock.
+        Speeds of the fan's edges, or of the shock, between the two states.
+    wall_waves : tuple of float
+        Speeds of the shocks that bound the pure fines on the base (``>= 0``)
+        and the pure coarse grains under the surface (``<= 0``); 0 where the
+        state against the wall is already pure.
     """
 
     def __init__(self, physics: Physics, lower: float, upper: float, z0: float):
@@ -60,8 +79,9 @@ class RiemannSolution:
         elif self.lower < self.upper:
             self.waves = (self.speed(self.lower), self.speed(self.upper))
         else:
-            self.waves = ((self.flux(self.lower) - self.flux(self.upper)) / (self.lower - self.upper),)
-        self.valid_until = min((self._wall_time(w) for w in self.waves), default=math.inf)
+            self.waves = (self._shock_speed(self.lower, self.upper),)
+        self.wall_waves = (self._shock_speed(1.0, self.lower), self._shock_speed(self.upper, 0.0))
+        self.valid_until = self._first_meeting()
 
     # -- the flux and its inverse speed ------------------------------------------------
     def flux(self, u):
@@ -84,12 +104,23 @@ class RiemannSolution:
         root = 2.0 * self.C * np.sqrt(self.sa * self.sb * (1.0 + xi / self.C))
         return (root - self.sb * xi) / (self.sa - self.sb)
 
-    def _wall_time(self, w):
-        if w < 0:
-            return self.z0 / -w
-        if w > 0:
-            return (1.0 - self.z0) / w
-        return math.inf
+    def _shock_speed(self, below, above) -> float:
+        """Rankine-Hugoniot speed of the shock from ``below`` to ``above`` (0 between equal states)."""
+        if below == above:
+            return 0.0
+        return float((self.flux(below) - self.flux(above)) / (below - above))
+
+    def _first_meeting(self) -> float:
+        """The first time two neighbouring waves meet; a wall that sends no wave is one of speed 0."""
+        base, surface = self.wall_waves
+        fronts = [(0.0, base), *((self.z0, w) for w in self.waves), (1.0, surface)]
+        times = [(z2 - z1) / (w1 - w2) for (z1, w1), (z2, w2) in itertools.pairwise(fronts) if w1 > w2]
+        return min(times, default=math.inf)
+
+    def _walls(self, t):
+        """Heights of the top of the base's pure layer and the bottom of the surface's at time ``t``."""
+        base, surface = self.wall_waves
+        return base * t, 1.0 + surface * t
 
     def incompatibility(self, scene) -> str | None:
         """Why a run of ``scene`` cannot be compared with this solution, or None."""
@@ -120,7 +151,7 @@ class RiemannSolution:
     def _check_time(self, t):
         if not 0.0 <= t <= self.valid_until:
             raise ValueError(f"t: the Riemann solution holds for 0 <= t <= {self.valid_until:.6g} "
-                             f"(until its first wave reaches a wall), got {t}")
+                             f"(until two of its waves meet or one reaches a wall), got {t}")
 
     def phi(self, z, t) -> np.ndarray:
         """Point values ``(Phi_a, Phi_b)`` at heights ``z`` and time ``t``, shape (len(z), 2)."""
@@ -129,7 +160,8 @@ class RiemannSolution:
         if t == 0:
             a = np.where(z < self.z0, self.lower, self.upper)
         else:
-            a = self.similarity((z - self.z0) / t)
+            bottom, top = self._walls(t)
+            a = np.where(z < bottom, 1.0, np.where(z > top, 0.0, self.similarity((z - self.z0) / t)))
         return np.stack([a, 1.0 - a], axis=-1)
 
     def cell_averages(self, nz: int, t) -> np.ndarray:
@@ -140,7 +172,10 @@ class RiemannSolution:
             covered = np.clip(np.minimum(faces[1:], self.z0) - faces[:-1], 0.0, None) * nz
             a = self.lower * covered + self.upper * (1.0 - covered)
         else:
-            a = np.diff(self._similarity_integral((faces - self.z0) / t)) * t * nz
+            # the interior solution is `lower` under the base's layer and `upper` over the surface's
+            bottom, top = self._walls(t)
+            walls = (1.0 - self.lower) * np.minimum(faces, bottom) - self.upper * np.maximum(faces - top, 0.0)
+            a = np.diff(self._similarity_integral((faces - self.z0) / t)) * t * nz + np.diff(walls) * nz
         return np.stack([a, 1.0 - a], axis=-1)
 
 
