@@ -87,3 +87,87 @@ def test_the_smooth_limiter_advice_stays_where_diffusion_smooths_the_fronts(monk
     with pytest.raises(pm.SolverError) as info:  # but not to a run that has it already
         pm.solve(FINES_OVER_COARSE.replace(D=0.01), "cvode")
     assert info.value.suggestion == "loosen rtol/atol, or check the scene"
+
+
+#: a cheap scene for the failure tests below (a few CVODE steps)
+TINY = pm.Scene.builtin("paper-fig2").replace(nz=6, ns=3, t_end=0.05, outputs=[0.0, 0.05])
+
+
+def test_an_exception_in_a_sundials_callback_is_a_solver_error(monkeypatch):
+    """LAPACK's LinAlgError from the preconditioner's factorisation, inside CVODE's step."""
+    from polyseg_mol.linalg._preconditioner import SeparablePreconditioner
+
+    def singular(self, gamma):
+        raise np.linalg.LinAlgError("Singular matrix")
+
+    monkeypatch.setattr(SeparablePreconditioner, "factor", singular)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with pytest.raises(pm.SolverError) as info:
+            pm.solve(TINY, "cvode-gmres", backend="numpy")
+    err = info.value
+    assert "scikit-sundae's CVODE raised LinAlgError: Singular matrix" in err.reason
+    assert isinstance(err.__cause__, np.linalg.LinAlgError)
+    assert err.cause.startswith("the Newton matrix could not be factorised") and "cvode-sparse" in err.suggestion
+    assert not [w for w in caught if issubclass(w.category, RuntimeWarning)]
+
+
+def test_a_failing_sundials_call_is_a_solver_error(monkeypatch):
+    """scikit-sundae raises a RuntimeError where a SUNDIALS call fails (IDACalcIC at the initial state)."""
+    from polyseg_mol.integrators.sundials import _cvode
+
+    class Failing:
+        def __init__(self, *args, **kwargs):
+            pass
+
+        def init_step(self, *args):
+            raise RuntimeError("IDACalcIC - the linesearch algorithm failed")
+
+    monkeypatch.setattr(_cvode, "build_quietly", lambda cls, *a, **k: Failing())
+    with pytest.raises(pm.SolverError, match=r"at t = 0: scikit-sundae's Failing raised RuntimeError: "
+                                             "IDACalcIC - the linesearch") as info:
+        pm.solve(TINY, "cvode")
+    assert info.value.cause.startswith("the back end stopped with an error of its own")
+    assert isinstance(info.value.__cause__, RuntimeError)
+
+
+@pytest.mark.parametrize("error", ["jax", "equinox"])
+def test_a_runtime_error_of_the_compiled_diffrax_program_is_a_solver_error(monkeypatch, error):
+    """JAX's JaxRuntimeError (XlaRuntimeError) or equinox's EquinoxRuntimeError from the solve; the
+    program is replaced by one that raises (no import of diffrax, no compile)."""
+    from types import SimpleNamespace
+
+    import equinox
+    import jax
+
+    from polyseg_mol.integrators._loop import Run
+    from polyseg_mol.integrators.diffrax import _integrator
+
+    monkeypatch.setattr(_integrator, "_program_module", lambda: SimpleNamespace())
+
+    exc = (jax.errors.JaxRuntimeError if error == "jax" else equinox.EquinoxRuntimeError)(
+        "INTERNAL: a check failed\nmore lines of the traceback")
+
+    def program(self, key, build, label=None):
+        def run(*args):
+            raise exc
+        return run
+
+    monkeypatch.setattr(Run, "program", program)
+    with pytest.raises(pm.SolverError) as info:
+        pm.solve(TINY, "diffrax-tsit5")
+    assert f"the compiled diffrax-tsit5 program raised {type(exc).__name__}: INTERNAL: a check failed" in str(
+        info.value)
+    assert "more lines" not in info.value.reason and info.value.__cause__ is exc
+
+
+def test_a_method_whose_back_end_is_not_installed_names_the_package(monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "sksundae", None)  # import sksundae raises ModuleNotFoundError
+    for method in ("cvode", "ida"):
+        with pytest.raises(ImportError, match=f"method '{method}' needs the scikit-sundae package "
+                                              r"\(module 'sksundae'\), which is not installed: "
+                                              "pip install scikit-sundae") as info:
+            pm.solve(TINY, method)
+        assert isinstance(info.value, ValueError)  # a refusal before any work, as the CLI reports it

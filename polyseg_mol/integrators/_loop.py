@@ -8,7 +8,11 @@ stops at the steady state when asked (the paper's criterion
 appended), enforces ``max_steps``, checks that the state stays finite and
 that an adaptive method has not stagnated,
 reports progress, and turns every failure into a
-:class:`~polyseg_mol.SolverError` carrying the statistics.
+:class:`~polyseg_mol.SolverError` carrying the statistics.  The adapters
+turn what their back end raises inside a step (:data:`BACKEND_ERRORS`) into
+a :class:`StepFailure` with :func:`backend_failure`; a back end that is not
+installed is a :class:`BackendNotInstalled` naming the package, before any
+step.
 
 numpy's floating-point errors inside a run (overflow, invalid value, divide
 by zero: from the RHS at a state a failing step produced, or from a back
@@ -53,6 +57,12 @@ NONFINITE = dict(reason="the state became NaN or infinite",
                  suggestion="lower cfl or loosen rtol/atol, use a smooth limiter (vanalbada), or check the scene",
                  kind="nonfinite")
 
+#: what a back end raises from inside a step: SUNDIALS' and SuperLU's RuntimeError, JAX's runtime errors
+#: (XlaRuntimeError, equinox's checks: RuntimeErrors), LAPACK's LinAlgError (a ValueError), FloatingPointError
+BACKEND_ERRORS = (RuntimeError, ValueError, ArithmeticError)
+#: the distribution that provides a back end's module, where its name differs
+DISTRIBUTIONS = {"sksundae": "scikit-sundae"}
+
 STALL_WINDOW = 100  # steps of an adaptive method over which its progress is judged
 STALL_REL = 1e-6  # mean step, relative to t, below which a method that cannot finish has stagnated
 
@@ -92,6 +102,36 @@ class StepFailure(Exception):
     def __init__(self, reason, suggestion, t=None, steps=0, kind=None):
         super().__init__(reason)
         self.reason, self.suggestion, self.t, self.steps, self.kind = reason, suggestion, t, steps, kind
+
+
+def backend_failure(where: str, exc: BaseException, t=None, steps=0) -> StepFailure:
+    """The :class:`StepFailure` of an exception ``exc`` raised inside a back end's step (``where``:
+    ``"scikit-sundae's CVODE"``, ...): its type and the first line of its message are the reason,
+    and a singular matrix is told apart from the rest.  Raise it ``from exc``."""
+    lines = [line for line in str(exc).splitlines() if line.strip()]
+    text = lines[0].strip()[:300] if lines else "no message"
+    reason = f"{where} raised {type(exc).__name__}: {text}"
+    if "singular" in text.lower():
+        return StepFailure(reason, "use cvode-sparse (an exact Jacobian), or loosen rtol/atol", t=t, steps=steps,
+                           kind="singular")
+    return StepFailure(reason, "use another method (cvode-gmres, cvode-sparse, or an explicit tvd scheme), or "
+                       "loosen rtol/atol", t=t, steps=steps, kind="backend")
+
+
+class BackendNotInstalled(ImportError, ValueError):
+    """A method's back end is not installed: an :class:`ImportError` naming the package to install.
+
+    Also a :class:`ValueError`, like every refusal before any work (the
+    command line reports it as one, with exit status 2).
+    """
+
+
+def not_installed(method: str, exc: ModuleNotFoundError) -> BackendNotInstalled:
+    """The :class:`BackendNotInstalled` of ``method`` whose import raised ``exc``; raise it ``from exc``."""
+    module = (exc.name or "?").partition(".")[0]
+    dist = DISTRIBUTIONS.get(module, module)
+    return BackendNotInstalled(f"method {method!r} needs the {dist} package (module {module!r}), which is not "
+                               f"installed: pip install {dist}", name=module)
 
 
 @dataclass
@@ -162,7 +202,10 @@ class Run:
         """``(jax, jax.numpy)``; importing them the first time counts as ``compile_time``."""
         from ..model._jax import jax_modules
 
-        return self.first_time(jax_modules, "import jax")
+        try:
+            return self.first_time(jax_modules, "import jax")
+        except ModuleNotFoundError as exc:
+            raise not_installed(self._stepper.name, exc) from exc
 
     def imported(self, name):
         """The module ``name``; importing it the first time counts as ``compile_time``
@@ -170,8 +213,11 @@ class Run:
         module = sys.modules.get(name)
         if module is not None:
             return module
-        with self.compiling(f"import {name}"):
-            return importlib.import_module(name)
+        try:
+            with self.compiling(f"import {name}"):
+                return importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            raise not_installed(self._stepper.name, exc) from exc
 
     def first_time(self, fn, label):
         """``fn()`` (a cached import or build), timed as ``compile_time`` unless it ran before."""
@@ -276,9 +322,9 @@ def integrate(stepper, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -
     with errors.counting():
         raw = _integrate(stepper, phi0, t_eval, t_end, steady_tol, progress, errors)
     summary = errors.summary()
-    if summary:
+    if summary:  # stacklevel: here, Integrator.integrate, polyseg_mol._solve's _solve and solve, then the caller
         warnings.warn(f"method {stepper.name!r}: {summary} inside the run, counted instead of shown one by one; "
-                      "the run finished and its state stayed finite", RuntimeWarning, stacklevel=4)
+                      "the run finished and its state stayed finite", RuntimeWarning, stacklevel=5)
     return raw
 
 

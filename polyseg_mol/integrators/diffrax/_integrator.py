@@ -26,7 +26,7 @@ import numpy as np
 
 from ...model._jax import device_parameters, jax_modules
 from .._base import Integrator
-from .._loop import StepFailure
+from .._loop import BACKEND_ERRORS, StepFailure, backend_failure, not_installed
 from .._options import Choice, Flag, max_steps, tolerances
 from . import _host
 
@@ -89,7 +89,10 @@ class DiffraxIntegrator(Integrator):
 
     def start(self, y0, t_eval, t_end, steady_tol, run):
         run.jax()
-        program = run.first_time(_program_module, "import diffrax")
+        try:
+            program = run.first_time(_program_module, "import diffrax")
+        except ModuleNotFoundError as exc:  # diffrax, lineax or equinox
+            raise not_installed(self.name, exc) from exc
 
         s = self.settings
         self._program_module = program
@@ -108,12 +111,15 @@ class DiffraxIntegrator(Integrator):
         s, stats = self.settings, self.run.stats
         self.counts = {}
         with _host.registered(SimpleNamespace(progress=self.run.progress, counts=self.counts)) as token:
-            ts, ys, result, st = self._program(
-                device_parameters(self.model), jnp.asarray(self.y), jnp.asarray(self.t_eval),
-                jnp.float64(self.t_end), jnp.float64(s["rtol"]), jnp.float64(s["atol"]),
-                jnp.float64(self.steady_tol or 0.0), jnp.int64(token))
-            ts, ys = np.asarray(ts), np.asarray(ys)
-            jax.effects_barrier()  # every host callback has run
+            try:  # JAX's and equinox's runtime errors (a failed check, a callback's exception) are failures
+                ts, ys, result, st = self._program(
+                    device_parameters(self.model), jnp.asarray(self.y), jnp.asarray(self.t_eval),
+                    jnp.float64(self.t_end), jnp.float64(s["rtol"]), jnp.float64(s["atol"]),
+                    jnp.float64(self.steady_tol or 0.0), jnp.int64(token))
+                ts, ys = np.asarray(ts), np.asarray(ys)
+                jax.effects_barrier()  # every host callback has run
+            except BACKEND_ERRORS as exc:
+                raise backend_failure(f"the compiled {self.name} program", exc, t=self.t) from exc
         accepted = int(st["num_accepted_steps"])
         stats["rejected_steps"] = int(st["num_rejected_steps"])
         self._count(int(st["num_steps"]))

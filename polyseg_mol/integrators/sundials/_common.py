@@ -3,7 +3,10 @@
 One-step mode lets the integration loop count steps, report progress and
 enforce its step budget; outputs and the steady-state crossing are
 interpolated by the solver inside its last step.  SUNDIALS' own per-call
-step cap does not apply in one-step mode, so none is passed.
+step cap does not apply in one-step mode, so none is passed.  What the
+solver raises (:data:`~.._loop.BACKEND_ERRORS`: a failing SUNDIALS call, or
+an exception of a callback) becomes a :class:`~.._loop.StepFailure`, so it
+reaches the caller as a ``SolverError``.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ import warnings
 import numpy as np
 
 from .._base import Integrator
-from .._loop import StepFailure
+from .._loop import BACKEND_ERRORS, StepFailure, backend_failure
 
 KINDS = {-1: "steps", -3: "error_test", -4: "convergence"}  # SUNDIALS flag -> failure kind
 SUGGESTIONS = {
@@ -60,14 +63,28 @@ class SundialsIntegrator(Integrator):
 
     def begin(self, solver, *initial):
         self.solver = solver
-        solver.init_step(0.0, *initial)
+        try:  # IDA's consistent initial condition (IDACalcIC) fails as a RuntimeError
+            solver.init_step(0.0, *initial)
+        except BACKEND_ERRORS as exc:
+            raise backend_failure(self._where(), exc, t=0.0) from exc
         self.n_state = self.model.n_unknowns
         self.y = np.asarray(initial[0][: self.n_state])
         stats = self.run.stats
         stats["rejected_steps"] = None  # not exposed by scikit-sundae
 
+    def _where(self) -> str:
+        return f"scikit-sundae's {type(self.solver).__name__}"
+
+    def _step(self, *args, **kwargs):
+        """``solver.step``; what it raises (a SUNDIALS call's RuntimeError, an exception of a callback:
+        LAPACK's LinAlgError in the preconditioner, JAX's errors in the RHS) is a :class:`StepFailure`."""
+        try:
+            return self.solver.step(*args, **kwargs)
+        except BACKEND_ERRORS as exc:
+            raise backend_failure(self._where(), exc) from exc
+
     def advance(self, t_next, budget):
-        res = self.solver.step(self.t_end, method="onestep", tstop=self.t_end)
+        res = self._step(self.t_end, method="onestep", tstop=self.t_end)
         if self.count_solver_jacobians:
             self.run.stats["jac_evals"] = int(res.njev)
         if not res.success:
@@ -84,4 +101,4 @@ class SundialsIntegrator(Integrator):
     def state_at(self, t):
         if t == self.t:
             return self.y
-        return np.array(self.solver.step(t).y[: self.n_state])
+        return np.array(self._step(t).y[: self.n_state])
