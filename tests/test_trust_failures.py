@@ -33,6 +33,17 @@ def test_a_steady_tol_reached_or_not_asked_for_warns_nothing():
         assert pm.solve(SHORT, "tvd").t_steady is None
 
 
+def test_a_run_that_reports_no_criterion_between_its_stops_names_the_smallest_at_its_outputs():
+    """A compiled diffrax solve's loop sees no criterion between its stops (``closest_steady`` None): the
+    warning names the outputs' smallest value instead (checked on a tvd result without it)."""
+    from polyseg_mol._solve import _closest
+
+    result = pm.solve(SHORT, "tvd")
+    values = result.steady_criterion
+    assert result.closest_steady is None and values[1] < values[0]
+    assert _closest(result) == (SHORT.t_end, float(values[1]), 0.5, "at the outputs")
+
+
 def test_segregation_time_warns_once_not_twice():
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
