@@ -203,5 +203,10 @@ def max_steps(default: int) -> Option:
 
 
 def nonnegative() -> Option:
-    """SUNDIALS' inequality constraints ``phi >= 0`` (CVODE and IDA)."""
-    return Flag("nonnegative", False, "constrain phi >= 0 (SUNDIALS inequality constraints)")
+    """SUNDIALS' inequality constraints ``phi >= 0`` (CVODE; scikit-sundae's IDA rejects them).
+
+    The documented way to rely on positivity (``phi >= -1e-11 max phi(0)``,
+    docs/integrators.md#invariants); its projection is not conservative, so
+    mass and partition are then kept to about the tolerance, not round-off.
+    """
+    return Flag("nonnegative", False, "constrain phi >= 0 (SUNDIALS inequality constraints; not conservative)")
