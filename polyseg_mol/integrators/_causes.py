@@ -75,7 +75,7 @@ def suggestion(kind: str | None, stepper, text: str) -> str:
     already uses ``vanalbada``.
     """
     hint = newton_hint(stepper) if kind in NEWTON_KINDS else None
-    if hint or limiter(stepper.model) == "vanalbada":
+    if _SMOOTH in text and (hint or limiter(stepper.model) == "vanalbada"):
         text = without_smooth_limiter(text)
     return f"{hint}; or {text}" if hint else text
 
