@@ -71,7 +71,8 @@ from .diffrax import _integrator  # noqa: F401
 # isort: on
 from ._backend import BACKENDS
 from ._base import METHODS, Integrator, get_integrator, unregister
-from ._loop import STAT_KEYS, RawSolution, Run, StepFailure
+from ._failures import StepFailure
+from ._loop import STAT_KEYS, RawSolution, Run
 from ._options import Choice, Flag, Integer, Option, Real, max_steps, tolerances
 
 __all__ = ["BACKENDS", "METHODS", "STAT_KEYS", "Choice", "Flag", "Integer", "Integrator", "Option", "RawSolution",

@@ -8,11 +8,8 @@ stops at the steady state when asked (the paper's criterion
 appended), enforces ``max_steps``, checks that the state stays finite and
 that an adaptive method has not stagnated,
 reports progress, and turns every failure into a
-:class:`~polyseg_mol.SolverError` carrying the statistics.  The adapters
-turn what their back end raises inside a step (:data:`BACKEND_ERRORS`) into
-a :class:`StepFailure` with :func:`backend_failure`; a back end that is not
-installed is a :class:`BackendNotInstalled` naming the package, before any
-step.
+:class:`~polyseg_mol.SolverError` carrying the statistics (what an
+integrator raises, and what its back end may: :mod:`._failures`).
 
 numpy's floating-point errors inside a run (overflow, invalid value, divide
 by zero: from the RHS at a state a failing step produced, or from a back
@@ -40,7 +37,7 @@ import math
 import sys
 import time
 import warnings
-from collections import Counter, deque
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -48,20 +45,11 @@ import numpy as np
 from ..errors import SolverError
 from ..model._jax import CACHE_EVENTS
 from ._causes import likely_cause, suggestion
+from ._failures import NONFINITE, FloatingPointErrors, StepFailure, not_installed
 
 #: the statistics of every run, in :attr:`RawSolution.stats` and ``Result.stats`` (module docstring)
 STAT_KEYS = ("steps", "rejected_steps", "rhs_evals", "jac_evals", "linear_solves",
              "wall_time", "compile_time", "cache_hits", "cache_misses", "min_phi")
-
-NONFINITE = dict(reason="the state became NaN or infinite",
-                 suggestion="lower cfl or loosen rtol/atol, use a smooth limiter (vanalbada), or check the scene",
-                 kind="nonfinite")
-
-#: what a back end raises from inside a step: SUNDIALS' and SuperLU's RuntimeError, JAX's runtime errors
-#: (XlaRuntimeError, equinox's checks: RuntimeErrors), LAPACK's LinAlgError (a ValueError), FloatingPointError
-BACKEND_ERRORS = (RuntimeError, ValueError, ArithmeticError)
-#: the distribution that provides a back end's module, where its name differs
-DISTRIBUTIONS = {"sksundae": "scikit-sundae"}
 
 STALL_WINDOW = 100  # steps of an adaptive method over which its progress is judged
 STALL_REL = 1e-6  # mean step, relative to t, below which a method that cannot finish has stagnated
@@ -69,69 +57,6 @@ STALL_REL = 1e-6  # mean step, relative to t, below which a method that cannot f
 
 def empty_stats() -> dict:
     return {k: (0.0 if k.endswith("time") else 0) for k in STAT_KEYS}
-
-
-class StepFailure(Exception):
-    """Raised by an integrator's ``start`` or ``advance``: why it stopped, and what to try.
-
-    The loop turns it into a :class:`~polyseg_mol.SolverError` with the
-    run's statistics and, where ``kind`` is given, the likely cause.
-
-    Parameters
-    ----------
-    reason : str
-        What went wrong, in words.
-    suggestion : str
-        What to try instead.
-    t : float, optional
-        The time reached, where it differs from the integrator's ``t``.
-    steps : int, optional
-        Steps taken in the failing call and not yet returned to the loop.
-    kind : str, optional
-        ``"error_test"``, ``"convergence"``, ``"stagnation"``,
-        ``"singular"``, ``"nonfinite"``, ``"explicit_cost"``, ``"steps"`` or
-        ``"backend"`` (the back end raised an error of its own): the
-        failure's kind, from which the cause is inferred.
-
-    Notes
-    -----
-    Raise it ``from`` the back end's exception, where there is one: the
-    ``SolverError`` keeps it as its ``__cause__``.
-    """
-
-    def __init__(self, reason, suggestion, t=None, steps=0, kind=None):
-        super().__init__(reason)
-        self.reason, self.suggestion, self.t, self.steps, self.kind = reason, suggestion, t, steps, kind
-
-
-def backend_failure(where: str, exc: BaseException, t=None, steps=0) -> StepFailure:
-    """The :class:`StepFailure` of an exception ``exc`` raised inside a back end's step (``where``:
-    ``"scikit-sundae's CVODE"``, ...): its type and the first line of its message are the reason,
-    and a singular matrix is told apart from the rest.  Raise it ``from exc``."""
-    lines = [line for line in str(exc).splitlines() if line.strip()]
-    text = lines[0].strip()[:300] if lines else "no message"
-    reason = f"{where} raised {type(exc).__name__}: {text}"
-    if "singular" in text.lower():
-        return StepFailure(reason, "use cvode-sparse (an exact Jacobian), or loosen rtol/atol", t=t, steps=steps,
-                           kind="singular")
-    return StepFailure(reason, "use another method (cvode-gmres, cvode-sparse, or an explicit tvd scheme), or "
-                       "loosen rtol/atol", t=t, steps=steps, kind="backend")
-
-
-class BackendNotInstalled(ImportError, ValueError):
-    """A method's back end is not installed: an :class:`ImportError` naming the package to install.
-
-    Also a :class:`ValueError`, like every refusal before any work (the
-    command line reports it as one, with exit status 2).
-    """
-
-
-def not_installed(method: str, exc: ModuleNotFoundError) -> BackendNotInstalled:
-    """The :class:`BackendNotInstalled` of ``method`` whose import raised ``exc``; raise it ``from exc``."""
-    module = (exc.name or "?").partition(".")[0]
-    dist = DISTRIBUTIONS.get(module, module)
-    return BackendNotInstalled(f"method {method!r} needs the {dist} package (module {module!r}), which is not "
-                               f"installed: pip install {dist}", name=module)
 
 
 @dataclass
@@ -252,34 +177,6 @@ class Run:
             spent = time.perf_counter() - start
             self.stats["compile_time"] += spent
             self.compile_times[label] = self.compile_times.get(label, 0.0) + spent
-
-
-class FloatingPointErrors:
-    """numpy's floating-point errors inside a run, counted by kind (``np.errstate`` calls it).
-
-    Attributes
-    ----------
-    counts : collections.Counter
-        ``"overflow"``, ``"invalid value"``, ``"divide by zero"`` -> count.
-    """
-
-    def __init__(self):
-        self.counts = Counter()
-
-    def __call__(self, kind, flag):
-        self.counts[kind] += 1
-
-    def counting(self):
-        """The ``np.errstate`` under which errors are counted here instead of warned about."""
-        return np.errstate(divide="call", over="call", invalid="call", call=self)
-
-    def summary(self) -> str | None:
-        """``"531 floating-point errors (overflow 412, invalid value 119)"``, or None where there were none."""
-        total = sum(self.counts.values())
-        if not total:
-            return None
-        kinds = ", ".join(f"{kind} {n}" for kind, n in self.counts.most_common())
-        return f"{total} floating-point error{'s' if total > 1 else ''} ({kinds})"
 
 
 def _callers_errstate(progress):

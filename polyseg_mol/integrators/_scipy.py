@@ -18,7 +18,7 @@ import numpy as np
 from ..linalg._jacobian import half_bandwidth, structure
 from ._backend import backend_option, resolve, rhs_function
 from ._base import Integrator
-from ._loop import StepFailure
+from ._failures import StepFailure
 from ._options import max_steps, tolerances
 
 #: what scipy's steppers raise from inside a step: SuperLU's RuntimeError ("Factor is exactly

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..model._diagnostics import crossing_time, steady_criterion
 from ._base import Integrator
-from ._loop import StepFailure
+from ._failures import StepFailure
 from ._options import Real, max_steps
 
 # Shu-Osher form: stage k is a * phi_n + b * (u + dt L(u)) with u the last stage, whose L is

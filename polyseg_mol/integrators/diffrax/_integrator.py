@@ -26,7 +26,7 @@ import numpy as np
 
 from ...model._jax import device_parameters, jax_modules
 from .._base import Integrator
-from .._loop import BACKEND_ERRORS, StepFailure, backend_failure, not_installed
+from .._failures import BACKEND_ERRORS, StepFailure, backend_failure, not_installed
 from .._options import Choice, Flag, max_steps, tolerances
 from . import _host
 

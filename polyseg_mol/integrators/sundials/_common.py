@@ -4,8 +4,8 @@ One-step mode lets the integration loop count steps, report progress and
 enforce its step budget; outputs and the steady-state crossing are
 interpolated by the solver inside its last step.  SUNDIALS' own per-call
 step cap does not apply in one-step mode, so none is passed.  What the
-solver raises (:data:`~.._loop.BACKEND_ERRORS`: a failing SUNDIALS call, or
-an exception of a callback) becomes a :class:`~.._loop.StepFailure`, so it
+solver raises (:data:`~.._failures.BACKEND_ERRORS`: a failing SUNDIALS call, or
+an exception of a callback) becomes a :class:`~.._failures.StepFailure`, so it
 reaches the caller as a ``SolverError``.
 """
 
@@ -16,7 +16,7 @@ import warnings
 import numpy as np
 
 from .._base import Integrator
-from .._loop import BACKEND_ERRORS, StepFailure, backend_failure
+from .._failures import BACKEND_ERRORS, StepFailure, backend_failure
 
 KINDS = {-1: "steps", -3: "error_test", -4: "convergence"}  # SUNDIALS flag -> failure kind
 SUGGESTIONS = {

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ...linalg._dae import dae_form, unsupported
-from .._loop import StepFailure
+from .._failures import StepFailure
 from .._options import max_steps, tolerances
 from ._common import SundialsIntegrator, build_quietly
 
