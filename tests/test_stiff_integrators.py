@@ -36,9 +36,12 @@ T_STEADY_TVD = 1e-2  # ... and with the explicit reference
 
 STIFF = ["cvode", "cvode-sparse", "cvode-gmres", "scipy-bdf", "scipy-radau", "scipy-lsoda", "ida",
          "diffrax-kvaerno5", "diffrax-kencarp4"]
-# Radau's finite-difference Jacobians make its Fig. 2 run the costliest numpy one (7 s on 2 cores):
-# with -m slow only; Radau is checked on fig4a by default.
-FIG2_CASES = [pytest.param(m, marks=[pytest.mark.slow] if m == "scipy-radau" else []) for m in STIFF]
+# Radau's finite-difference Jacobians make its Fig. 2 run the costliest numpy one: with -m slow only;
+# Radau is checked on fig4a by default.  The diffrax methods' Fig. 2 runs at rtol 1e-8 are checked by
+# default in test_diffrax.py (agreement with the tvd-ssprk3 reference, conservation, statistics); here
+# with -m slow, so that the default run does not compile them twice.
+SLOW_ON_FIG2 = ("scipy-radau", "diffrax-kvaerno5", "diffrax-kencarp4")
+FIG2_CASES = [pytest.param(m, marks=[pytest.mark.slow] if m in SLOW_ON_FIG2 else []) for m in STIFF]
 
 
 def _preconditioner_error(model, gamma=0.3, seed=5, backend="jax"):
