@@ -1,16 +1,15 @@
-"""Positivity of the adaptive SUNDIALS methods, with and without ``nonnegative=True``.
+"""Positivity and failures of every method at the extremes, and what ``nonnegative=True`` changes.
 
-Runs ``cvode``, ``cvode-sparse`` and ``cvode-gmres`` with SUNDIALS'
-inequality constraints (``nonnegative=True``) on the layered-sharp scene of
-issue 19 (three sizes in four sharp layers, no diffusion) and on the scenes
-of ``polyseg_mol.studies.extreme_scenes()`` where the unconstrained runs dip
-furthest or the constraints cost most (:data:`SCENES`; ``--all``: all 20),
-and the same
-methods plus ``ida`` at default settings on layered-sharp (the defaults on
-the extreme set are in ``figures/stability_extremes.csv``). Each run goes to
-one worker process with a timeout; the table gives each completed run's
-mass error, partition error and smallest phi relative to the largest phi at
-t = 0, and each failure's class.
+Runs the stability study's eight methods at default settings, and
+``cvode``, ``cvode-sparse`` and ``cvode-gmres`` with ``nonnegative=True``
+(the conservative positivity correction), on the layered-sharp scene (three
+sizes in four sharp layers, no diffusion) and on the scenes of
+``polyseg_mol.studies.extreme_scenes()`` where the unconstrained runs dip
+furthest (:data:`SCENES`; ``--all``: all 20).  Each run goes to one worker
+process with a timeout; the table gives each run's class (the stability
+study's), the exception of a failed run, its number of RuntimeWarnings, and
+for a completed run its mass error, partition error, smallest phi relative
+to the largest phi at t = 0 and the solver's restarts.
 
     python comparisons/positivity.py [--all] [--timeout 120] [--workers 1] [--csv figures/positivity.csv]
 """
@@ -24,10 +23,9 @@ import polyseg_mol as pm
 from polyseg_mol.studies import extreme_scenes
 from polyseg_mol.studies._executors import executor
 from polyseg_mol.studies._points import Point
-from polyseg_mol.studies._stability import relative_min_phi
+from polyseg_mol.studies._stability import DEFAULT_METHODS, classify, relative_min_phi
 
 CONSTRAINED = ("cvode", "cvode-sparse", "cvode-gmres")
-DEFAULTS = ("cvode", "cvode-sparse", "cvode-gmres", "ida")
 #: the extreme scenes run by default: sharp fronts without diffusion, density contrasts, wide size ratios
 SCENES = ("sharp layers", "spiky layers", "density contrast 100", "densities, five bins", "sizes 0.01 and 1",
           "uniform shear bimixture D=0")
@@ -43,10 +41,9 @@ def layered_sharp():
 
 def cells(every=False):
     """(scene name, Scene, method, solve settings) of every run; ``every``: all the extreme scenes."""
-    sharp = layered_sharp()
-    out = [("layered-sharp", sharp, m, ()) for m in DEFAULTS]
     extreme = extreme_scenes()
-    scenes = {"layered-sharp": sharp, **{k: v for k, v in extreme.items() if every or k in SCENES}}
+    scenes = {"layered-sharp": layered_sharp(), **{k: v for k, v in extreme.items() if every or k in SCENES}}
+    out = [(name, sc, m, ()) for name, sc in scenes.items() for m in DEFAULT_METHODS]
     out += [(name, sc, m, (("nonnegative", True),)) for name, sc in scenes.items() for m in CONSTRAINED]
     return out
 
@@ -72,27 +69,49 @@ def main(argv=None):
     rows = []
     for (name, _, m, solve), rec in zip(runs, records, strict=True):
         v = rec["values"]
+        stats = rec["stats"]
         rows.append({"scene": name, "method": m, "nonnegative": bool(dict(solve).get("nonnegative", False)),
-                     "status": rec["status"], "steps": rec["stats"].get("steps", math.nan),
+                     "class": classify(rec), "exception": _exception(rec),
+                     "runtime_warnings": stats.get("runtime_warnings", math.nan),
+                     "steps": stats.get("steps", math.nan), "restarts": stats.get("restarts", math.nan),
                      **{q: float(v[q]) if q in v else math.nan for q in quantities}})
-    header = f"{'scene':30s} {'method':13s} {'nonneg':6s} {'status':12s} {'steps':>7s} " \
-             f"{'mass_error':>10s} {'partition':>10s} {'min_phi_rel':>11s}"
-    print(header)
+    print(f"{'scene':28s} {'method':16s} {'nonneg':6s} {'class':12s} {'exception':12s} {'warns':>5s} "
+          f"{'steps':>7s} {'restarts':>8s} {'mass_error':>10s} {'partition':>10s} {'min_phi_rel':>11s}")
     for r in rows:
-        print(f"{r['scene']:30s} {r['method']:13s} {r['nonnegative']!s:6s} {r['status']:12s} "
-              f"{r['steps']:7.0f} {r['mass_error']:10.2e} {r['partition_error']:10.2e} "
-              f"{r['min_phi_relative']:11.2e}")
-    done_rows = [r for r in rows if r["status"] == "ok"]
-    for flag in (False, True):
-        sel = [r for r in done_rows if r["nonnegative"] == flag]
-        if sel:
-            print(f"nonnegative={flag}: {len(sel)} completed; worst mass {max(r['mass_error'] for r in sel):.2e}, "
-                  f"partition {max(r['partition_error'] for r in sel):.2e}, "
-                  f"min phi {min(r['min_phi_relative'] for r in sel):.2e}")
+        print(f"{r['scene']:28s} {r['method']:16s} {r['nonnegative']!s:6s} {r['class']:12s} {r['exception']:12s} "
+              f"{r['runtime_warnings']:5.0f} {r['steps']:7.0f} {r['restarts']:8.0f} {r['mass_error']:10.2e} "
+              f"{r['partition_error']:10.2e} {r['min_phi_relative']:11.2e}")
+    print(f"runs: {len(rows)}; exceptions: {_counts(r['exception'] for r in rows)}; "
+          f"most RuntimeWarnings in one run: {max(r['runtime_warnings'] for r in rows):.0f}")
+    for m in sorted({r["method"] for r in rows}):
+        for flag in (False, True):
+            sel = [r for r in rows if r["method"] == m and r["nonnegative"] == flag
+                   and not math.isnan(r["min_phi_relative"])]
+            if sel:
+                print(f"{m:16s} nonnegative={flag!s:5s}: {len(sel):2d} completed; "
+                      f"worst mass {max(r['mass_error'] for r in sel):.2e}, "
+                      f"partition {max(r['partition_error'] for r in sel):.2e}, "
+                      f"min phi {min(r['min_phi_relative'] for r in sel):.2e}")
     if args.csv:
         import pandas as pd
 
         pd.DataFrame(rows).to_csv(args.csv, index=False)
+
+
+def _exception(record) -> str:
+    """``SolverError`` for a solver_error, the exception's name for an error, else the status."""
+    if record["status"] == "solver_error":
+        return "SolverError"
+    if record["status"] == "error":
+        return record["message"].split(":", 1)[0]
+    return "" if record["status"] == "ok" else record["status"]
+
+
+def _counts(values) -> str:
+    counts = {}
+    for v in values:
+        counts[v or "none"] = counts.get(v or "none", 0) + 1
+    return ", ".join(f"{k} {n}" for k, n in sorted(counts.items()))
 
 
 if __name__ == "__main__":

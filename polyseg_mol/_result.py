@@ -34,8 +34,8 @@ class Result:
     phi : ndarray, shape (nt, nz, ns)
         Grainsize distribution (density in s; volume fraction = ``phi * weights``).
     stats : dict
-        ``steps, rejected_steps, rhs_evals, jac_evals, linear_solves,
-        wall_time, compile_time, cache_hits, cache_misses`` (see
+        ``steps, rejected_steps, rhs_evals, jac_evals, linear_solves, restarts,
+        wall_time, compile_time, cache_hits, cache_misses, min_phi`` (see
         ``docs/integrators.md``).
     t_steady : float or None
         Time at which the paper's steady criterion was met, when the run was

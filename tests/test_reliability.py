@@ -112,18 +112,19 @@ def test_ida_refuses_a_system_superlu_mt_would_exit_on_and_the_process_lives():
     assert "Memory allocation failed" not in done.stdout + done.stderr
 
 
-def test_cvode_nonnegative_option_trades_negativity_for_conservation():
+def test_cvode_nonnegative_option_keeps_positivity_and_conservation():
     """The uniform-shear bimixture without diffusion: CVODE's state dips below zero at the sorting
-    front; its inequality constraints (``nonnegative=True``) bring it 20x closer to zero, and the
-    mass error their projection causes is reported, not hidden."""
+    front; ``nonnegative=True`` corrects it conservatively and restarts the solver, so phi stays above
+    -atol and the volume of each size is kept as well as without it."""
     scene = extreme_scenes()["uniform shear bimixture D=0"]
     free = pm.solve(scene, "cvode")
     kept = pm.solve(scene, "cvode", nonnegative=True)
-    assert free.stats["min_phi"] < -1e-12 * free.phi[0].max()  # measured -8.6e-12 (relative)
-    assert 0.1 * free.stats["min_phi"] < kept.stats["min_phi"] < 0  # measured -3.1e-13
+    assert free.stats["min_phi"] < -1e-12 * free.phi[0].max()  # measured -6.9e-12 (relative -1.4e-11)
+    assert -1e-12 <= kept.stats["min_phi"] < 0  # measured -9.2e-13
+    assert free.stats["restarts"] == 0 < kept.stats["restarts"]  # measured 1
     assert kept.stats["steps"] <= 1.1 * free.stats["steps"]
     assert kept.stats["min_phi"] <= float(kept.phi.min())
-    assert free.mass_error.max() < 1e-13 < kept.mass_error.max() < 1e-10  # measured 2.8e-15 and 1.9e-12
+    assert max(free.mass_error.max(), kept.mass_error.max()) < 1e-13  # measured 2.8e-15 both
 
 
 SMALL = pm.Scene.builtin("paper-fig2").replace(t_end=0.1, outputs=[0.0, 0.1])

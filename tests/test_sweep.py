@@ -249,3 +249,30 @@ def test_a_study_at_the_top_level_of_a_script_fails_at_once_naming_the_function_
         f"work_precision() was called at the top level of the script {script}: its worker processes are spawned and "
         "each imports that script again, so call it under 'if __name__ == \"__main__\":' (or pass workers=0)"]
     assert "Traceback" not in out.stderr and "bootstrapping" not in out.stderr
+
+
+def test_points_count_their_runtime_warnings_and_still_show_them():
+    """A point's RuntimeWarnings are counted into its stats (the stability table's column) and shown;
+    in a thread, where ``catch_warnings`` would race other points, nothing is counted."""
+    import threading
+    import warnings
+
+    from polyseg_mol.studies._worker import counting_warnings
+
+    stats = {}
+    with pytest.warns((RuntimeWarning, UserWarning)) as shown:
+        with counting_warnings(stats):
+            warnings.warn("overflow", RuntimeWarning, stacklevel=1)
+            warnings.warn("overflow again", RuntimeWarning, stacklevel=1)
+            warnings.warn("not numerical", UserWarning, stacklevel=1)
+    assert stats["runtime_warnings"] == 2
+    assert sum(w.category is RuntimeWarning for w in shown) == 2
+    in_thread = {}
+
+    def count():
+        with counting_warnings(in_thread):
+            pass
+    worker = threading.Thread(target=count)
+    worker.start()
+    worker.join()
+    assert np.isnan(in_thread["runtime_warnings"])

@@ -21,7 +21,8 @@ caller's own settings.
 Statistics (:data:`STAT_KEYS`): counts are exact or ``None`` where the
 method does not expose them; ``min_phi`` is the smallest volume fraction
 density at any step's end or output (below zero where a method lost
-positivity); ``wall_time`` excludes what ``compile_time``
+positivity); ``restarts`` counts the times the solver was re-initialised
+from a corrected state (``nonnegative=True``); ``wall_time`` excludes what ``compile_time``
 reports: importing JAX (or scikit-sundae, scipy.integrate) the first time,
 compiling or loading from the persistent cache (:mod:`polyseg_mol.cache`), and the first call of a jitted
 function.  ``cache_hits`` and ``cache_misses`` count the programs the run
@@ -48,7 +49,7 @@ from ._causes import likely_cause, suggestion
 from ._failures import NONFINITE, FloatingPointErrors, StepFailure, not_installed
 
 #: the statistics of every run, in :attr:`RawSolution.stats` and ``Result.stats`` (module docstring)
-STAT_KEYS = ("steps", "rejected_steps", "rhs_evals", "jac_evals", "linear_solves",
+STAT_KEYS = ("steps", "rejected_steps", "rhs_evals", "jac_evals", "linear_solves", "restarts",
              "wall_time", "compile_time", "cache_hits", "cache_misses", "min_phi")
 
 STALL_WINDOW = 100  # steps of an adaptive method over which its progress is judged

@@ -203,10 +203,12 @@ def max_steps(default: int) -> Option:
 
 
 def nonnegative() -> Option:
-    """SUNDIALS' inequality constraints ``phi >= 0`` (CVODE; scikit-sundae's IDA rejects them).
+    """``phi >= -atol`` kept by a conservative correction and a restart of the solver (CVODE).
 
-    The documented way to rely on positivity (``phi >= -1e-11 max phi(0)``,
-    docs/integrators.md#invariants); its projection is not conservative, so
-    mass and partition are then kept to about the tolerance, not round-off.
+    The documented way to rely on positivity (docs/integrators.md#invariants):
+    where a step ends with ``phi < -atol``, every negative ``phi`` is raised to
+    zero by moving volume of the same size from the nearest cells that hold
+    some, so that each size's volume and each cell's partition stay what they
+    were to round-off, and the solver restarts from the corrected state.
     """
-    return Flag("nonnegative", False, "constrain phi >= 0 (SUNDIALS inequality constraints; not conservative)")
+    return Flag("nonnegative", False, "keep phi >= -atol by a conservative correction and a restart")

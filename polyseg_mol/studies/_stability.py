@@ -157,6 +157,7 @@ def stability(methods=DEFAULT_METHODS, scenes=None, *, timeout=60.0, workers=Non
         rows.append({"scene": name, "method": m, "class": classify(record), "message": record["message"],
                      "wall_time": record["stats"].get("wall_time", math.nan),
                      "steps": record["stats"].get("steps", math.nan),
+                     "runtime_warnings": record["stats"].get("runtime_warnings", math.nan),
                      **{q: float(v[q]) if q in v else math.nan for q in quantities}})
     return StabilityMap(table=pd.DataFrame(rows))
 

@@ -9,9 +9,12 @@ stores as netCDF.  (``timeout`` and ``crashed`` are set by the executor.)
 
 from __future__ import annotations
 
+import contextlib
 import math
+import threading
 import time
 import tomllib
+import warnings
 
 import numpy as np
 
@@ -98,14 +101,38 @@ def _every_second(report, t_end):
     return progress
 
 
+@contextlib.contextmanager
+def counting_warnings(stats: dict):
+    """Count the RuntimeWarnings raised inside into ``stats["runtime_warnings"]``, and show them.
+
+    Only in a process's main thread (a worker process, or a caller's own
+    loop): ``warnings.catch_warnings`` is process-wide, so a point run in a
+    thread of a threaded scheduler counts nothing (NaN).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        stats["runtime_warnings"] = math.nan
+        yield
+        return
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            yield
+        finally:
+            stats["runtime_warnings"] = float(sum(issubclass(w.category, RuntimeWarning) for w in caught))
+    for w in caught:
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+
+
 def run_point(point, quantities: dict, report=None) -> dict:
     """Solve ``point`` and return ``{"status", "message", "stats", "values"}``; ``report(t, t_end)``,
-    if given, hears of the run's progress about once a second."""
+    if given, hears of the run's progress about once a second.  ``stats["runtime_warnings"]``
+    counts the run's RuntimeWarnings (:func:`counting_warnings`)."""
     from .._solve import solve
     from ..errors import SolverError
     from ..problem._scene import Scene
 
     start = time.perf_counter()
+    counted = {}
     try:
         scene = Scene.from_dict(tomllib.loads(point.scene_toml))
         settings = point.settings
@@ -115,7 +142,8 @@ def run_point(point, quantities: dict, report=None) -> dict:
         if wants_time:
             settings.setdefault("steady_tol", STEADY_TOL)
             settings.setdefault("t_eval", [0.0])
-        result = solve(scene, point.method, **settings)
+        with counting_warnings(counted):
+            result = solve(scene, point.method, **settings)
         values = {}
         for name, spec in quantities.items():
             if callable(spec):
@@ -128,10 +156,12 @@ def run_point(point, quantities: dict, report=None) -> dict:
                 values[name] = np.asarray(PROFILES[spec](result), dtype=float)
         stats = {k: (math.nan if v is None else float(v)) for k, v in result.stats.items()}
         stats["peak_rss_mb"] = peak_rss_mb()
+        stats.update(counted)
         return {"status": "ok", "message": "", "stats": stats, "values": values}
     except SolverError as exc:
         out = failed("solver_error", str(exc), time.perf_counter() - start)
         out["stats"].update({k: (math.nan if v is None else float(v)) for k, v in exc.stats.items()})
+        out["stats"].update(counted)
         return out
     except Exception as exc:  # noqa: BLE001 -- recorded with its message; the sweep goes on
         return failed("error", f"{type(exc).__name__}: {exc}", time.perf_counter() - start)

@@ -15,6 +15,7 @@ import warnings
 
 import numpy as np
 
+from ...model._positivity import conservative_nonnegative
 from .._base import Integrator
 from .._failures import BACKEND_ERRORS, StepFailure, backend_failure
 
@@ -38,18 +39,6 @@ def build_quietly(cls, *args, **kwargs):
         return cls(*args, **kwargs)
 
 
-def constraints(n_phi: int, settings) -> dict:
-    """The solver options that constrain the first ``n_phi`` unknowns (``phi``) to ``>= 0``.
-
-    SUNDIALS shrinks a step whose result would violate them and adjusts the
-    correction of the violating components; nothing happens where ``phi``
-    stays non-negative.
-    """
-    if not settings["nonnegative"]:
-        return {}
-    return {"constraints_idx": np.arange(n_phi), "constraints_type": np.ones(n_phi, dtype=int)}
-
-
 class SundialsIntegrator(Integrator):
     """Common stepping of CVODE and IDA; subclasses build ``self.solver`` in ``start``.
 
@@ -68,6 +57,7 @@ class SundialsIntegrator(Integrator):
         except BACKEND_ERRORS as exc:
             raise backend_failure(self._where(), exc, t=0.0) from exc
         self.n_state = self.model.n_unknowns
+        self._restart_from = None
         self.y = np.asarray(initial[0][: self.n_state])
         stats = self.run.stats
         stats["rejected_steps"] = None  # not exposed by scikit-sundae
@@ -84,6 +74,8 @@ class SundialsIntegrator(Integrator):
             raise backend_failure(self._where(), exc) from exc
 
     def advance(self, t_next, budget):
+        if self._restart_from is not None:  # the corrected state of the last step (see :meth:`nonnegative`)
+            self._step_restart()
         res = self._step(self.t_end, method="onestep", tstop=self.t_end)
         if self.count_solver_jacobians:
             self.run.stats["jac_evals"] = int(res.njev)
@@ -95,10 +87,36 @@ class SundialsIntegrator(Integrator):
         t_new = float(res.t)
         steps = int(t_new > self.t)
         self.t_old, self.t = self.t, t_new
-        self.y = np.array(res.y[: self.n_state])
+        self.y = self.nonnegative(np.array(res.y[: self.n_state]), restart=True)
         return steps
 
     def state_at(self, t):
         if t == self.t:
             return self.y
-        return np.array(self._step(t).y[: self.n_state])
+        return self.nonnegative(np.array(self._step(t).y[: self.n_state]))
+
+    def nonnegative(self, y, restart=False):
+        """``y``, or with ``nonnegative=True`` and ``phi < -atol`` somewhere, its conservative correction.
+
+        The correction (:func:`~polyseg_mol.model._positivity.conservative_nonnegative`) raises
+        every negative ``phi`` to zero and keeps each size's volume and each cell's partition
+        to round-off.  After a step's end (``restart``) the solver continues from the corrected
+        state: it is re-initialised there before the next step (counted in ``restarts``), which
+        costs it its history (order 1, a new first step).  A state interpolated for an output
+        is corrected the same way; the solver's own history is not touched by that.
+        """
+        if not self.settings.get("nonnegative") or float(y.min()) >= -self.settings["atol"]:
+            return y
+        phi, _ = conservative_nonnegative(y.reshape(self.shape), self.model.sizes.w)
+        y = phi.reshape(-1)
+        if restart:
+            self._restart_from = y
+        return y
+
+    def _step_restart(self):
+        y, self._restart_from = self._restart_from, None
+        self.run.stats["restarts"] += 1
+        try:
+            self.solver.init_step(self.t, y)
+        except BACKEND_ERRORS as exc:
+            raise backend_failure(self._where(), exc) from exc

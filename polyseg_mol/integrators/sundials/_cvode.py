@@ -8,7 +8,7 @@ import numpy as np
 
 from .._backend import backend_option, resolve, rhs_function
 from .._options import Choice, Integer, max_steps, nonnegative, tolerances
-from ._common import SundialsIntegrator, build_quietly, constraints
+from ._common import SundialsIntegrator, build_quietly
 from ._cvode_linear import BandDQ, LinearSolver, PreconditionedGMRES, SparseExact
 
 
@@ -28,12 +28,12 @@ class CVODE(SundialsIntegrator):
         ``cvode-gmres``); see :mod:`._backend`.  ``cvode-sparse`` always uses
         JAX, whose automatic differentiation gives its exact Jacobian.
     nonnegative : bool
-        Constrain ``phi >= 0`` with SUNDIALS' inequality constraints (default
-        False).  Where a step would make a volume fraction negative, CVODE
-        shortens it or projects a small violation back onto ``phi >= 0``.
-        Negative excursions shrink, but the projection is not conservative:
-        the volume of each size is then no longer kept to round-off, which
-        is why the option is off by default (docs/integrators.md).
+        Keep ``phi >= -atol`` (default False).  Where a step ends with a
+        volume fraction below ``-atol``, every negative ``phi`` is raised to
+        zero by moving volume of the same size from the nearest cells that
+        hold some, which keeps each size's volume and each cell's partition
+        to round-off, and CVODE restarts from the corrected state (counted in
+        ``stats["restarts"]``; docs/integrators.md#invariants).
     """
 
     #: how the Newton systems are solved
@@ -58,8 +58,7 @@ class CVODE(SundialsIntegrator):
         lin = self.linear_solver
         self.count_solver_jacobians = lin.solver_counts_jacobians
         opts = dict(method=self.settings["lmm"], rtol=self.settings["rtol"], atol=self.settings["atol"],
-                    **lin.options(self.model, run, y0, self.settings, self.backend),
-                    **constraints(y0.size, self.settings))
+                    **lin.options(self.model, run, y0, self.settings, self.backend))
         self.begin(build_quietly(sun.cvode.CVODE, rhsfn, **opts), y0)
         if not lin.counts_linear_solves:
             stats["linear_solves"] = None  # not exposed for direct solvers
