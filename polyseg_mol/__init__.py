@@ -1,6 +1,10 @@
 """polyseg_mol: the polydisperse size-segregation model of Marks, Rognon & Einav (2012)
 solved by the method of lines.
 
+Importing the package loads none of its parts: each public name (and
+``polyseg_mol.plotting``, the figures, which import matplotlib) is imported
+when it is first used, so that ``import polyseg_mol`` costs less than numpy.
+
 Solver decisions (the back end ``backend="auto"`` chose and why, programs
 loaded from or compiled past the persistent cache, cache directories
 turned off) are logged to the ``polyseg_mol`` logger and its children
@@ -10,16 +14,9 @@ shows them.
 """
 
 import logging
+from typing import TYPE_CHECKING
 
-from . import cache, exact, reductions
-from ._result import Result, load
-from ._solve import SteadyStateNotReached, segregation_time, solve
-from .errors import SceneError, SolverError
-from .integrators import METHODS
-from .io._progress import Progress
-from .model import LIMITERS, Grid, Model, SizeClasses
-from .problem import Layer, Scene, builtin_scenes
-from .studies import convergence, stability, sweep, work_precision
+from ._lazy import lazy
 
 __version__ = "0.1.0"
 
@@ -30,15 +27,26 @@ __all__ = ["LIMITERS", "METHODS", "Grid", "Layer", "Model", "Progress", "Result"
            "segregation_time", "solve", "studies", "sweep", "convergence",
            "work_precision", "stability"]
 
+__getattr__, __dir__ = lazy(__name__, {
+    "Result": "._result", "load": "._result",
+    "SteadyStateNotReached": "._solve", "segregation_time": "._solve", "solve": "._solve",
+    "SceneError": ".errors", "SolverError": ".errors",
+    "METHODS": ".integrators",
+    "Progress": ".io._progress",
+    "LIMITERS": ".model", "Grid": ".model", "Model": ".model", "SizeClasses": ".model",
+    "Layer": ".problem", "Scene": ".problem", "builtin_scenes": ".problem",
+    "convergence": ".studies", "stability": ".studies", "sweep": ".studies", "work_precision": ".studies",
+}, modules={"cache": ".cache", "exact": ".exact", "reductions": ".reductions", "studies": ".studies",
+            "plotting": ".io.plotting"})
 
-def __getattr__(name):
-    # polyseg_mol.plotting (the figures, polyseg_mol.io.plotting) imports matplotlib: only when first asked for
-    if name == "plotting":
-        import importlib
-
-        return importlib.import_module(".io.plotting", __name__)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted({*globals(), "plotting"})
+if TYPE_CHECKING:
+    from . import cache, exact, reductions, studies
+    from ._result import Result, load
+    from ._solve import SteadyStateNotReached, segregation_time, solve
+    from .errors import SceneError, SolverError
+    from .integrators import METHODS
+    from .io import plotting  # noqa: F401 -- not in __all__: a star import loads no matplotlib
+    from .io._progress import Progress
+    from .model import LIMITERS, Grid, Model, SizeClasses
+    from .problem import Layer, Scene, builtin_scenes
+    from .studies import convergence, stability, sweep, work_precision

@@ -6,7 +6,15 @@ commands, ``_studies`` the study commands, ``_common`` what they share
 ``_signals`` the Ctrl-C / SIGTERM handling.
 """
 
-from ._common import load_scene, parse_overrides, parse_value
-from ._main import main
+from typing import TYPE_CHECKING
+
+from .._lazy import lazy
 
 __all__ = ["load_scene", "main", "parse_overrides", "parse_value"]
+
+__getattr__, __dir__ = lazy(__name__, {"load_scene": "._common", "parse_overrides": "._common",
+                                       "parse_value": "._common", "main": "._main"})
+
+if TYPE_CHECKING:
+    from ._common import load_scene, parse_overrides, parse_value
+    from ._main import main

@@ -1,8 +1,10 @@
 """The integrators: one contract, one registry of method names, one integration loop.
 
-:data:`METHODS` maps every method name to its class (read-only; importing
-this package registers the shipped methods, family by family, in the order
-``polyseg methods`` lists them); :func:`get_integrator` looks one up.
+:data:`METHODS` maps every method name to its class (read-only; its first
+use imports the modules of the shipped methods, which registers them,
+family by family, in the order ``polyseg methods`` lists them; nothing
+here is imported before a name of this package is asked for);
+:func:`get_integrator` looks one up.
 :func:`polyseg_mol.solve` builds the model of a scene, instantiates the
 method's class with the model and the options, and calls
 :meth:`Integrator.integrate`, which hands the instance to the one
@@ -63,17 +65,24 @@ that can evaluate their RHS with numpy or JAX.
 
 from __future__ import annotations
 
-# isort: off
-from . import _tvd, _tvd_jax  # noqa: F401 -- registers the methods
-from .sundials import _cvode, _ida  # noqa: F401
-from . import _scipy  # noqa: F401
-from .diffrax import _integrator  # noqa: F401
-# isort: on
-from ._backend import BACKENDS
-from ._base import METHODS, Integrator, get_integrator, unregister
-from ._failures import StepFailure
-from ._loop import STAT_KEYS, RawSolution, Run
-from ._options import Choice, Flag, Integer, Option, Real, max_steps, tolerances
+from typing import TYPE_CHECKING
+
+from .._lazy import lazy
 
 __all__ = ["BACKENDS", "METHODS", "STAT_KEYS", "Choice", "Flag", "Integer", "Integrator", "Option", "RawSolution",
            "Real", "Run", "StepFailure", "get_integrator", "max_steps", "tolerances", "unregister"]
+
+__getattr__, __dir__ = lazy(__name__, {
+    "BACKENDS": "._backend",
+    "METHODS": "._base", "Integrator": "._base", "get_integrator": "._base", "unregister": "._base",
+    "StepFailure": "._failures",
+    "STAT_KEYS": "._loop", "RawSolution": "._loop", "Run": "._loop",
+    **dict.fromkeys(["Choice", "Flag", "Integer", "Option", "Real", "max_steps", "tolerances"], "._options"),
+})
+
+if TYPE_CHECKING:
+    from ._backend import BACKENDS
+    from ._base import METHODS, Integrator, get_integrator, unregister
+    from ._failures import StepFailure
+    from ._loop import STAT_KEYS, RawSolution, Run
+    from ._options import Choice, Flag, Integer, Option, Real, max_steps, tolerances

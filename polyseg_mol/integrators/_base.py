@@ -8,6 +8,7 @@ docstring of :mod:`polyseg_mol.integrators` walks through it); defining
 from __future__ import annotations
 
 import abc
+import importlib
 from typing import ClassVar
 
 import numpy as np
@@ -16,8 +17,66 @@ from .._registry import Registry
 from ..model._diagnostics import steady_criterion
 from ._options import Option
 
+#: The modules that define the package's own methods, in the order ``polyseg methods`` lists them.
+SHIPPED = ("._tvd", "._tvd_jax", ".sundials._cvode", ".sundials._ida", "._scipy", ".diffrax._integrator")
+
+
+class _Methods(Registry):
+    """The registry of methods that imports the modules of the shipped ones when it is first read.
+
+    Defining a class registers it (:meth:`add` imports nothing); any read
+    (look-up, iteration, length, membership) first imports :data:`SHIPPED`,
+    so that every method is listed however the package was entered, and
+    orders the shipped methods as :data:`SHIPPED` does whichever of their
+    modules was imported first (methods defined elsewhere follow, in the
+    order they were defined).
+    """
+
+    _complete = False
+
+    def _load(self) -> None:
+        if self._complete:
+            return
+        self._complete = True  # a read while the modules import sees the methods registered so far
+        package = __name__.rpartition(".")[0]
+        try:
+            for module in SHIPPED:
+                importlib.import_module(module, package)
+        except BaseException:
+            self._complete = False
+            raise
+        rank = {package + module: i for i, module in enumerate(SHIPPED)}
+        self._classes = dict(sorted(self._classes.items(),
+                                    key=lambda item: rank.get(item[1].__module__, len(rank))))
+
+    def __getitem__(self, name) -> type:
+        self._load()
+        return self._classes[name]
+
+    def __iter__(self):
+        self._load()
+        return iter(self._classes)
+
+    def __len__(self) -> int:
+        self._load()
+        return len(self._classes)
+
+    def __contains__(self, name) -> bool:
+        self._load()
+        return name in self._classes
+
+    def __repr__(self) -> str:
+        self._load()
+        return super().__repr__()
+
+    def lookup(self, name) -> type:
+        self._load()
+        return super().lookup(name)
+
+
 #: The registered methods, name -> integrator class (read-only; see :mod:`polyseg_mol._registry`).
-METHODS = Registry("method", "method")
+#: The first read imports the shipped methods' modules.
+METHODS = _Methods("method", "method")
 
 
 def get_integrator(method) -> type[Integrator]:

@@ -7,8 +7,19 @@ they hand over :class:`DatasetParts`, an ``xarray.Dataset`` or a
 ``pandas.DataFrame``.
 """
 
-from ._datasets import DatasetParts
-from ._formats import FORMATS, KINDS, Format, format_for, known, read, register, save, save_together
+from typing import TYPE_CHECKING
+
+from .._lazy import lazy
 
 __all__ = ["FORMATS", "KINDS", "DatasetParts", "Format", "format_for", "known", "read", "register", "save",
            "save_together"]
+
+__getattr__, __dir__ = lazy(__name__, {
+    "DatasetParts": "._datasets",
+    **dict.fromkeys(["FORMATS", "KINDS", "Format", "format_for", "known", "read", "register", "save",
+                     "save_together"], "._formats"),
+})
+
+if TYPE_CHECKING:
+    from ._datasets import DatasetParts
+    from ._formats import FORMATS, KINDS, Format, format_for, known, read, register, save, save_together
