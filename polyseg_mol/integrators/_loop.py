@@ -192,6 +192,20 @@ def _callers_errstate(progress):
     return report
 
 
+def _finite_min(y) -> float:
+    """The smallest entry of the state ``y``; a :class:`StepFailure` where an entry is NaN or infinite.
+
+    Two reductions without temporaries instead of ``isfinite``, ``all`` and
+    ``min``: NaN propagates to both the minimum and the maximum, and an
+    infinity of either sign shows in one of them.
+    """
+    y = np.asarray(y)
+    lo, hi = float(y.min()), float(y.max())
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise StepFailure(**NONFINITE)
+    return lo
+
+
 def _check_progress(recent, t_end, budget) -> None:
     """Fail when the last ``STALL_WINDOW`` steps have stagnated.
 
@@ -240,9 +254,11 @@ def _integrate(stepper, phi0, t_eval, t_end, steady_tol, progress, errors) -> Ra
 
     def record(t, y):
         y = np.array(y, dtype=float)
-        if not np.all(np.isfinite(y)):
-            raise StepFailure(**NONFINITE, t=t)
-        stats["min_phi"] = min(stats["min_phi"], float(np.min(y)))
+        try:
+            stats["min_phi"] = min(stats["min_phi"], _finite_min(y))
+        except StepFailure as failure:
+            failure.t = t
+            raise
         out_t.append(float(t))
         out_y.append(y)
 
@@ -257,18 +273,20 @@ def _integrate(stepper, phi0, t_eval, t_end, steady_tol, progress, errors) -> Ra
             t_steady = 0.0
         while t_steady is None and targets and targets[0] <= 0.0:
             record(targets.popleft(), y0)
+        adaptive = stepper.adaptive
         while t_steady is None and stepper.t < t_end:
             if stats["steps"] >= max_steps:
                 raise StepFailure("too many steps", "raise max_steps, or use an implicit method", kind="steps")
             t_next = targets[0] if targets else t_end
             stats["steps"] += stepper.advance(min(t_next, t_end), max_steps - stats["steps"])
             last_step = stepper.last_step() or last_step
-            if not np.all(np.isfinite(stepper.y)):
-                raise StepFailure(**NONFINITE)
-            stats["min_phi"] = min(stats["min_phi"], float(np.min(stepper.y)))
-            if stepper.adaptive:
+            lowest = _finite_min(stepper.y)
+            if lowest < stats["min_phi"]:
+                stats["min_phi"] = lowest
+            if adaptive:
                 recent.append(stepper.t)
-                _check_progress(recent, t_end, max_steps - stats["steps"])
+                if len(recent) > STALL_WINDOW:  # stagnation is judged over a full window only
+                    _check_progress(recent, t_end, max_steps - stats["steps"])
             if steady_tol is not None:
                 t_steady = stepper.crossing(steady_tol)
                 seen = stepper.criterion_seen() if t_steady is None else None

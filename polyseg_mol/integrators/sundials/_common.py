@@ -39,6 +39,19 @@ def build_quietly(cls, *args, **kwargs):
         return cls(*args, **kwargs)
 
 
+def _own_state(y, n):
+    """The first ``n`` entries of the solver's output ``y`` as an array of their own.
+
+    scikit-sundae hands back a fresh copy of its state vector at every step;
+    that copy is kept as it is where it is the whole state (CVODE), and
+    copied where it is a slice (IDA's face means follow ``phi``) or does
+    not own its memory.
+    """
+    if y.shape[0] != n:
+        y = y[:n]
+    return y if y.flags.owndata else np.array(y)
+
+
 class SundialsIntegrator(Integrator):
     """Common stepping of CVODE and IDA; subclasses build ``self.solver`` in ``start``.
 
@@ -76,7 +89,10 @@ class SundialsIntegrator(Integrator):
     def advance(self, t_next, budget):
         if self._restart_from is not None:  # the corrected state of the last step (see :meth:`nonnegative`)
             self._step_restart()
-        res = self._step(self.t_end, method="onestep", tstop=self.t_end)
+        try:  # as _step, inlined: once per step
+            res = self.solver.step(self.t_end, "onestep", self.t_end)
+        except BACKEND_ERRORS as exc:
+            raise backend_failure(self._where(), exc) from exc
         if self.count_solver_jacobians:
             self.run.stats["jac_evals"] = int(res.njev)
         if not res.success:
@@ -87,13 +103,13 @@ class SundialsIntegrator(Integrator):
         t_new = float(res.t)
         steps = int(t_new > self.t)
         self.t_old, self.t = self.t, t_new
-        self.y = self.nonnegative(np.array(res.y[: self.n_state]), restart=True)
+        self.y = self.nonnegative(_own_state(res.y, self.n_state), restart=True)
         return steps
 
     def state_at(self, t):
         if t == self.t:
             return self.y
-        return self.nonnegative(np.array(self._step(t).y[: self.n_state]))
+        return self.nonnegative(_own_state(self._step(t).y, self.n_state))
 
     def nonnegative(self, y, restart=False):
         """``y``, or with ``nonnegative=True`` and ``phi < -atol`` somewhere, its conservative correction.

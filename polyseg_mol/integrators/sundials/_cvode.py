@@ -48,12 +48,12 @@ class CVODE(SundialsIntegrator):
     def start(self, y0, t_eval, t_end, steady_tol, run):
         sun = run.imported("sksundae")
         self.backend = resolve(self.model, self.settings.get("backend", type(self).backend))
-        self._f = rhs_function(self.model, self.backend, run, y0)
+        f = self._f = rhs_function(self.model, self.backend, run, y0)
         stats = run.stats
 
         def rhsfn(t, y, yp):
             stats["rhs_evals"] += 1
-            yp[:] = self._f(y, t)
+            yp[:] = f(y, t)
 
         lin = self.linear_solver
         self.count_solver_jacobians = lin.solver_counts_jacobians
