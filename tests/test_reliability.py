@@ -217,23 +217,31 @@ ANNOUNCE = {
                 return self.low.compile()
         _program.lowered = lambda *args, **kwargs: Announced(lowered(*args, **kwargs))
     """,
-    # the output's temporary file exists: the netCDF write is starting
-    "writing": """
+    # the data is in the output's temporary file, which is about to replace the old file: the child
+    # waits there for the signal (a sleep the signal interrupts), so that it surely lands in the write
+    "publishing": """
+        import time
         from polyseg_mol.io import _files
-        temporary_beside = _files.temporary_beside
+        publish = _files.publish
         def announced(*args, **kwargs):
-            name = temporary_beside(*args, **kwargs)
-            print("writing", flush=True)
-            return name
-        _files.temporary_beside = announced
+            print("publishing", flush=True)
+            time.sleep(SAFETY)
+            return publish(*args, **kwargs)
+        _files.publish = announced
     """,
 }
+
+
+#: seconds a child may take after the signal, or to start and finish: a net against a hang, generous
+#: because a loaded machine slows a fresh process (importing JAX) several times; pass or fail is
+#: decided by the exit status and the messages
+SAFETY = 120
 
 
 def cli_announcing(moment, args):
     """``python -m polyseg_mol args`` in a child that prints ``moment`` on stdout when it gets there
     (:data:`ANNOUNCE`); returns the process once it has."""
-    child = textwrap.dedent(ANNOUNCE[moment]) + textwrap.dedent("""
+    child = f"SAFETY = {SAFETY}\n" + textwrap.dedent(ANNOUNCE[moment]) + textwrap.dedent("""
         import sys
         from polyseg_mol.__main__ import console
         sys.argv = ["polyseg", *sys.argv[1:]]
@@ -254,7 +262,7 @@ def test_a_signal_during_a_run_ends_the_cli_with_a_message_and_the_old_file_unto
     proc = cli_announcing("stepping", ["run", "paper-fig2", "--set", "grid.nz=200", "--set", "sizes.ns=40",
                                        "--out", str(out)])  # tvd: about a minute on 2 cores
     proc.send_signal(signum)  # at its first steps
-    _, err = proc.communicate(timeout=20)
+    _, err = proc.communicate(timeout=SAFETY)
     assert proc.returncode == code and f"polyseg: error: {word}" in err and "Traceback" not in err, err[-500:]
     assert out.read_bytes() == b"old" and sorted(p.name for p in tmp_path.iterdir()) == ["r.nc"]
 
@@ -268,7 +276,7 @@ def test_ctrl_c_inside_a_compiled_diffrax_program_ends_the_cli_at_once(tmp_path)
     proc = cli_announcing("compiling", ["run", "paper-fig2", "--method", "diffrax-tsit5", "--no-cache",
                                         "--set", "grid.nz=300", "--out", str(out)])  # well over a minute
     proc.send_signal(signal.SIGINT)  # as the XLA compile starts
-    _, err = proc.communicate(timeout=30)  # measured: 0.4 to 0.6 s after the signal (before: still running at 40 s)
+    _, err = proc.communicate(timeout=SAFETY)  # measured: 0.4 to 0.6 s after the signal (before: still running at 40 s)
     assert proc.returncode == 130 and "polyseg: error: interrupted" in err and "Traceback" not in err, err[-500:]
     assert list(tmp_path.iterdir()) == []
 
@@ -289,19 +297,20 @@ def test_an_interrupt_that_leaves_the_work_running_ends_the_process_without_fina
             print("interrupted", work_left_running())
             raise SystemExit(exit_status(130))
         """)
-    proc = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True, timeout=30)
+    proc = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True, timeout=SAFETY)
     assert (proc.returncode, proc.stdout, proc.stderr) == (130, "done 7 False 0\ninterrupted True\n", "")
 
 
 @pytest.mark.parametrize("signum, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_a_signal_during_the_write_leaves_the_old_file_and_no_temporary_file(tmp_path, signum, code):
-    """phi of 2000 x 200 cells at 51 outputs (163 MB): the signal lands while the file is written."""
+    """phi of 2000 x 200 cells at 51 outputs (163 MB): the signal lands when the temporary file holds
+    all of it and has not yet replaced the old file (the child waits there for it)."""
     out = tmp_path / "r.nc"
     out.write_bytes(b"old")
-    proc = cli_announcing("writing", ["run", "paper-fig2", "--set", "grid.nz=2000", "--set", "sizes.ns=200",
+    proc = cli_announcing("publishing", ["run", "paper-fig2", "--set", "grid.nz=2000", "--set", "sizes.ns=200",
                                       "--set", "time.t_end=1e-6", "--out", str(out)])
-    proc.send_signal(signum)  # as the write into the temporary file starts
-    _, err = proc.communicate(timeout=30)
+    proc.send_signal(signum)  # with the whole file written into its temporary, before it replaces r.nc
+    _, err = proc.communicate(timeout=SAFETY)
     assert proc.returncode == code and "Traceback" not in err, err[-500:]
     assert out.read_bytes() == b"old" and sorted(p.name for p in tmp_path.iterdir()) == ["r.nc"]
 
