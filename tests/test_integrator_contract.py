@@ -297,3 +297,29 @@ def test_the_package_methods_cannot_be_unregistered():
     with pytest.raises(ValueError, match="unknown method 'nope'"):
         integrators.unregister("nope")
     assert "tvd" in pm.METHODS
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_the_loop_stops_at_the_first_step_whose_state_is_not_finite(bad):
+    """The loop's finiteness check (one min and one max per step) catches NaN and either infinity."""
+    base = _forward_euler_class()
+
+    class Poisoned(base):
+        name = "test-poisoned"
+        description = "forward Euler whose third step puts one bad value in the state (defined in a test)"
+
+        def advance(self, t_next, budget):
+            steps = super().advance(t_next, budget)
+            if self.t >= 3 * self.settings["dt"] - 1e-12:
+                self.y = self.y.copy()
+                self.y[7] = bad
+            return steps
+
+    try:
+        with pytest.raises(pm.SolverError, match="the state became NaN or infinite") as failed:
+            pm.solve(pm.Scene(**SMALL), method="test-poisoned", dt=0.01)
+    finally:
+        integrators.unregister("test-poisoned")
+        integrators.unregister("test-forward-euler")
+    assert failed.value.stats["steps"] == 3 and failed.value.t_reached == pytest.approx(0.03)
+    assert 0 < failed.value.stats["min_phi"] < 1  # the bad value never entered the statistics
