@@ -6,7 +6,10 @@ that load on a shared machine hits all of them alike (median and minimum of
 ``--rounds``):
 
 1. ``import polyseg_mol`` against ``import numpy`` (``python -X importtime``,
-   cumulative microseconds of the top-level import; bytecode compiled first).
+   cumulative microseconds of the top-level import; bytecode compiled first),
+   and ``import sksundae`` after numpy (scikit-sundae, which imports
+   scipy.sparse and scipy.optimize): the part of a cvode run's start that a
+   tvd run does not pay, and so the floor of the difference of 2.'s runs.
 2. ``polyseg run paper-fig2 --out r.nc`` end to end (process start to exit)
    for ``tvd`` and ``cvode-gmres``; cvode-gmres with its default backend
    (``auto``: numpy at this size) and forced onto JAX, the JAX runs with a
@@ -72,8 +75,10 @@ def timed(argv, env) -> float:
     return time.perf_counter() - start
 
 
-def import_time(module: str) -> float:
-    out = subprocess.run([sys.executable, "-X", "importtime", "-c", f"import {module}"], check=True,
+def import_time(module: str, after: str | None = None) -> float:
+    """Seconds of ``import module`` in a fresh process, with the module ``after`` imported first."""
+    code = f"import {after}; import {module}" if after else f"import {module}"
+    out = subprocess.run([sys.executable, "-X", "importtime", "-c", code], check=True,
                          env=child_env(), capture_output=True, text=True).stderr
     line = [row for row in out.splitlines() if row.rstrip().endswith(f"| {module}")][-1]
     return int(line.split("|")[1]) / 1e6
@@ -251,11 +256,12 @@ def main(argv=None):
 
     print("## 1. import (python -X importtime, cumulative)")
     imports = run_rounds({"numpy": lambda: import_time("numpy"),
-                          "polyseg_mol": lambda: import_time("polyseg_mol")}, max(rounds, 5))
+                          "polyseg_mol": lambda: import_time("polyseg_mol"),
+                          "sksundae (numpy loaded)": lambda: import_time("sksundae", after="numpy")}, max(rounds, 5))
     for label, t in imports.items():
-        print(f"  import {label:12s} {statistics.median(t) * 1e3:6.0f} ms (min {min(t) * 1e3:.0f})")
-    ratio = statistics.median(imports["polyseg_mol"]) / statistics.median(imports["numpy"])
-    print(f"  ratio polyseg_mol / numpy: {ratio:.2f} (target <= 1.5)\n")
+        print(f"  import {label:24s} {statistics.median(t) * 1e3:6.0f} ms (min {min(t) * 1e3:.0f})")
+    ratio = min(imports["polyseg_mol"]) / min(imports["numpy"])
+    print(f"  ratio polyseg_mol / numpy (minima): {ratio:.2f} (target <= 1.3)\n")
 
     work = Path(tempfile.mkdtemp(prefix="polyseg-startup-"))
     try:
@@ -283,6 +289,8 @@ def main(argv=None):
             label = f"cvode-gmres (auto: numpy), {state} cache"
             print(f"  ratio cvode-gmres / tvd, {state} cache: {statistics.median(fig2[label]) / base:.2f} "
                   f"(target <= {target})")
+        floor = (base + statistics.median(imports["sksundae (numpy loaded)"])) / base
+        print(f"  of which importing scikit-sundae alone: (tvd + import sksundae) / tvd = {floor:.2f}")
         print()
 
         print("## 3. nz = 200, ns = 40, t in [0, 25], error 1e-5: end to end through the CLI (fresh process)")
