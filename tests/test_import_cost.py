@@ -91,3 +91,13 @@ def test_methods_lists_every_shipped_method_in_order_whichever_module_came_first
                             "get_integrator('tvd')\n"
                             "from polyseg_mol.integrators._base import METHODS\nout = list(METHODS)")["out"]
     assert fresh == entered == expected
+
+
+def test_threads_asking_for_a_method_first_all_find_it():
+    """The first read of METHODS imports the shipped modules once; other threads wait for it, none sees it half-full."""
+    code = ("import threading\nfrom polyseg_mol.integrators import get_integrator\n"
+            "barrier, out = threading.Barrier(8), []\n"
+            "def ask():\n    barrier.wait()\n    out.append(get_integrator('diffrax-tsit5').name)\n"
+            "threads = [threading.Thread(target=ask) for _ in range(8)]\n"
+            "for t in threads: t.start()\nfor t in threads: t.join()")
+    assert _loaded_after(code)["out"] == ["diffrax-tsit5"] * 8

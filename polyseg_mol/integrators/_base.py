@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import abc
 import importlib
+import threading
 from typing import ClassVar
 
 import numpy as np
@@ -19,6 +20,7 @@ from ._options import Option
 
 #: The modules that define the package's own methods, in the order ``polyseg methods`` lists them.
 SHIPPED = ("._tvd", "._tvd_jax", ".sundials._cvode", ".sundials._ida", "._scipy", ".diffrax._integrator")
+_LOADING = threading.RLock()
 
 
 class _Methods(Registry):
@@ -29,25 +31,33 @@ class _Methods(Registry):
     so that every method is listed however the package was entered, and
     orders the shipped methods as :data:`SHIPPED` does whichever of their
     modules was imported first (methods defined elsewhere follow, in the
-    order they were defined).
+    order they were defined).  A thread that reads the registry while
+    another imports the modules waits for it; a read from inside those
+    imports sees the methods registered so far.
     """
 
     _complete = False
+    _importing = False
 
     def _load(self) -> None:
         if self._complete:
             return
-        self._complete = True  # a read while the modules import sees the methods registered so far
-        package = __name__.rpartition(".")[0]
-        try:
-            for module in SHIPPED:
-                importlib.import_module(module, package)
-        except BaseException:
-            self._complete = False
-            raise
-        rank = {package + module: i for i, module in enumerate(SHIPPED)}
-        self._classes = dict(sorted(self._classes.items(),
-                                    key=lambda item: rank.get(item[1].__module__, len(rank))))
+        with _LOADING:
+            if self._complete or self._importing:
+                return
+            self._importing = True
+            package = __name__.rpartition(".")[0]
+            try:
+                for module in SHIPPED:
+                    importlib.import_module(module, package)
+            finally:
+                self._importing = False
+            rank = {package + module: i for i, module in enumerate(SHIPPED)}
+            ordered = sorted(list(self._classes.items()), key=lambda item: rank.get(item[1].__module__, len(rank)))
+            for name, cls in ordered:  # in place: a class another thread registers meanwhile is kept
+                del self._classes[name]
+                self._classes[name] = cls
+            self._complete = True
 
     def __getitem__(self, name) -> type:
         self._load()
