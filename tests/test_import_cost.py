@@ -49,7 +49,7 @@ def test_a_scene_loads_no_integrator_and_a_solve_no_heavy_library():
                            "pm.solve(pm.Scene.builtin('paper-fig2').replace(nz=8, ns=3, t_end=0.05), 'tvd')")
     assert "polyseg_mol.integrators._tvd" in solved["ours"]
     assert not [m for m in solved["ours"] if m.startswith(("polyseg_mol.studies", "polyseg_mol.exact"))]
-    assert solved["heavy"] == ["numpy"]
+    assert set(solved["heavy"]) - {"numba"} == {"numpy"}  # numba: where backend="auto" picks a compiled kernel
 
 
 @pytest.mark.parametrize("package", SUBPACKAGES)
