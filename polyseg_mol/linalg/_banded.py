@@ -14,6 +14,14 @@ limited reconstructions and diffusion can break the dominance slightly, so
 :func:`stable` checks the pivots and multipliers, and callers fall back to
 LAPACK's partially pivoted ``gbtrf``/``gbtrs`` (:func:`lapack_factor`,
 :func:`lapack_solve`) when it fails.
+
+The numpy back end runs the same elimination as compiled loops
+(:func:`numba_factor`, :func:`numba_solve`; the numba kernels of
+:mod:`polyseg_mol.linalg._banded_numba`, kept in numba's disk cache): one pass
+over the rows, every lane of a row in the inner loop, no array made per row,
+and the stability check of :func:`stable` made on the way.  Its factors hold
+the reciprocal pivots, so it agrees with the scans to round-off rather than
+bit for bit.
 """
 
 from __future__ import annotations
@@ -111,3 +119,81 @@ def lapack_solve(lu_piv, r):
     lu, piv = lu_piv
     x, _ = dgbtrs(lu, HALF_WIDTH, HALF_WIDTH, r.T.reshape(-1), piv)
     return x.reshape(r.shape[1], r.shape[0]).T
+
+
+# -- compiled loops (numba) for the numpy back end: the kernels are in ._banded_numba --------------
+
+FACTOR_ROWS = 5  # rows of a factor array: l1, l2, 1/u0, u1, u2
+
+
+@functools.cache
+def _numba_kernels():
+    from . import _banded_numba  # imports numba
+
+    return _banded_numba.factor_kernel, _banded_numba.solve_kernel
+
+
+def numba_factor(bands, gamma, out=None):
+    """``(factors, ok)``: the unpivoted LU of ``I - gamma bands`` in every lane, compiled.
+
+    ``bands`` is ``(5, nz, lanes)`` as in :func:`factor`; ``out`` an array of
+    :func:`numba_factor`'s earlier result to reuse.  ``ok`` is :func:`stable`'s
+    verdict on these factors; where it is False the factors must not be used.
+    """
+    nz, lanes = bands.shape[1:]
+    f = np.empty((nz + 2, FACTOR_ROWS, lanes)) if out is None else _checked(out, (nz + 2, FACTOR_ROWS, lanes), "out")
+    ok = _numba_kernels()[0](np.ascontiguousarray(bands, dtype=float), float(gamma), f, MAX_MULTIPLIER, MIN_PIVOT)
+    return f, bool(ok)
+
+
+def numba_solve(factors, r, w, work=None, out=None):
+    """``x`` of :func:`numba_factor`'s system for the flat right-hand side ``r`` (``k = i*ns + j``).
+
+    The last of the ``lanes = ns + 1`` lanes solves for the cell sums
+    ``S_i = sum_j w_j r_ij``, and each cell's classes of the result are shifted
+    by one amount so that their ``w``-sum is that solution (the cell-sum
+    correction of :meth:`~polyseg_mol.linalg._preconditioner.SeparablePreconditioner.solve`).
+    ``work`` is scratch of shape ``(nz + 4, lanes)``, ``out`` the flat result;
+    both are made when not given.
+    """
+    nz, lanes = factors.shape[0] - 2, factors.shape[2]
+    n = nz * (lanes - 1)
+    work = np.empty((nz + 4, lanes)) if work is None else _checked(work, (nz + 4, lanes), "work")
+    out = np.empty(n) if out is None else _checked(out, (n,), "out")
+    r, w = _read_only(r), _read_only(w)
+    if r.shape != (n,) or w.shape != (lanes - 1,):
+        raise ValueError(f"r, w: shapes {r.shape}, {w.shape}; the factors need ({n},), ({lanes - 1},)")
+    _numba_kernels()[1](r, w, factors, work, out)
+    return out
+
+
+def _checked(a, shape, name):
+    """``a`` when it is a C-contiguous float64 array of ``shape`` (the kernels check no bounds)."""
+    if not (isinstance(a, np.ndarray) and a.shape == shape and a.dtype == np.float64 and a.flags.c_contiguous
+            and a.flags.writeable):
+        raise ValueError(f"{name}: needs a writable C-contiguous float64 array of shape {shape}")
+    return a
+
+
+def _read_only(a):
+    """``a`` as a read-only contiguous float64 array: CVODE's right-hand sides are read-only, and one
+    argument type means one compiled kernel."""
+    a = np.ascontiguousarray(a, dtype=float)
+    if a.flags.writeable:
+        a = a.view()
+        a.flags.writeable = False
+    return a
+
+
+def numba_ready() -> bool:
+    """Whether :func:`numba_warm` has run in this process (without importing numba)."""
+    return numba_warm.cache_info().currsize > 0
+
+
+@functools.cache
+def numba_warm() -> None:
+    """Compile :func:`numba_factor`'s and :func:`numba_solve`'s kernels, or load them from numba's disk
+    cache, once per process: a caller times this as compilation."""
+    bands = np.zeros((2 * HALF_WIDTH + 1, 3, 2))
+    factors, _ = numba_factor(bands, 0.5)
+    numba_solve(factors, np.ones(3), np.ones(1))

@@ -16,10 +16,18 @@ import functools
 import numpy as np
 
 from ..model._jax import compiled, jax_modules
+from ..model._numba import installed as numba_installed
 from ..model._operators import divergence
 from . import _banded as banded
 
 ROOT_EPS = float(np.sqrt(np.finfo(float).eps))
+_separable_ready = False  # whether the compiled J_sep set-up ran in this process
+
+#: unknowns from which the numpy back end sets up, factors and solves ``P`` by the compiled loops (numba)
+#: instead of numpy differences and LAPACK: one cvode-gmres run of the main scene's kind then saves what
+#: importing numba and loading the loops from the disk cache cost a fresh process (the break-even that
+#: comparisons/bench_kernels.py prints); the numba back end always uses them
+COMPILED_FROM_UNKNOWNS = 50_000
 
 
 def _with_exact_sums(x, w, xp):
@@ -52,9 +60,17 @@ class SeparablePreconditioner:
     set-up callback whenever ``gamma`` has changed by more than its
     threshold, as for a stored Newton matrix.
 
-    With ``backend="numpy"`` nothing is compiled: ``J_sep`` comes from
-    coloured differences of the numpy face fluxes and ``P`` is factored and
-    solved by LAPACK.  These differences make a slightly weaker
+    On any other back end (``"numpy"``, ``"numba"``) ``J_sep`` comes from
+    coloured one-sided differences of the face fluxes, and ``P`` is factored
+    and solved by LAPACK, or by compiled loops (``compiled_loops``, numba,
+    kept in its disk cache): a one-pass set-up of the same differences
+    (:mod:`polyseg_mol.linalg._separable_numba`, for the models the numba RHS
+    computes) and the unpivoted elimination with the cell-sum correction
+    (:func:`~polyseg_mol.linalg._banded.numba_factor`,
+    :func:`~polyseg_mol.linalg._banded.numba_solve`), into buffers made once.
+    By default the ``numba`` back end uses them, and ``numpy`` from
+    :data:`COMPILED_FROM_UNKNOWNS` unknowns, where they repay their loading;
+    :meth:`compile` loads them.  These differences make a slightly weaker
     preconditioner than the AD values, so cvode-gmres may take a few more
     steps: the limited reconstruction is not differentiable where
     neighbouring cells are equal, and there no difference quotient is the
@@ -63,32 +79,39 @@ class SeparablePreconditioner:
     ``evals_per_setup`` counts one :meth:`setup` in RHS-call equivalents.
     """
 
-    def __init__(self, model, backend: str = "jax"):
+    def __init__(self, model, backend: str = "jax", compiled_loops: bool | None = None):
         self.backend = backend
         self.nz, self.ns = model.nz, model.ns
         self.r = max(model.radius, 1)
         period = 2 * self.r + 1
         n = model.n_unknowns
-        cell = np.repeat(np.arange(self.nz), self.ns)
-        seeds = np.zeros((n, period))
-        seeds[np.arange(n), cell % period] = 1.0
+        colour = np.repeat(np.arange(self.nz) % period, self.ns)
         self._w = model.sizes.w
         if backend == "jax":
             _, jnp = jax_modules()
+            seeds = np.zeros((n, period))
+            seeds[np.arange(n), colour] = 1.0
             self._seeds, self._w_device = jnp.asarray(seeds), jnp.asarray(self._w)
             self._jvp = compiled(model, "jvp_batch_decoupled")
             self.evals_per_setup = period
         else:
-            self._seeds = seeds
+            self._seeds = colour[None, :] == np.arange(period)[:, None]  # one boolean row per colour
             self._jvp = _difference_quotients(model)
             self.evals_per_setup = period + 1
-        # J_sep[(i, j), (i + d, j)] goes to bands[d + 2, i, j]; lane ns is the cell-sum operator
+        if compiled_loops is None:
+            compiled_loops = backend == "numba" or n >= COMPILED_FROM_UNKNOWNS
+        #: whether P is factored and solved by the compiled loops (else the scans, or LAPACK)
+        self.compiled_loops = bool(compiled_loops) and backend != "jax" and numba_installed()
+        if self.compiled_loops:
+            self._lu = np.empty((self.nz + 2, banded.FACTOR_ROWS, self.ns + 1))  # numba_factor's
+            self._work = np.empty((self.nz + 4, self.ns + 1))  # numba_solve's scratch
+        # J_sep[(i, j), (i + d, j)] goes to bands[d + 2, i, j]; lane ns is the cell-sum operator.
+        # Band d of cell i is column (i + d) % period of the cell's rows of J_sep seeds.
         self._bands = np.zeros((2 * banded.HALF_WIDTH + 1, self.nz, self.ns + 1))
         self._scatter = []
         for d in range(-self.r, self.r + 1):
-            src = cell + d
-            k = np.nonzero((src >= 0) & (src < self.nz))[0]
-            self._scatter.append((d, k, src[k] % period))
+            i = np.arange(max(0, -d), min(self.nz, self.nz - d))
+            self._scatter.append((d, i, (i + d) % period))
         diffusivity = sum(t.partition_diffusivity for t in model.terms)
         if diffusivity > 0 and self.nz > 1:
             rate = diffusivity / model.grid.dz**2
@@ -98,18 +121,48 @@ class SeparablePreconditioner:
             lane[banded.HALF_WIDTH] = -(lane[banded.HALF_WIDTH - 1] + lane[banded.HALF_WIDTH + 1])
         self.n_setups = 0
         self.n_pivoted = 0  # factorisations that fell back to LAPACK
+        self._kernel_rhs = None  # the RHS kernel whose pieces give J_sep in one compiled pass
+        if self.compiled_loops and model.terms:
+            from ..model._numba import numba_rhs
+
+            self._kernel_rhs = numba_rhs(model)
+
+    @property
+    def needs_compiling(self) -> bool:
+        """Whether :meth:`compile` has work to do: compiled loops not yet loaded in this process."""
+        return self.compiled_loops and not (banded.numba_ready() and (self._kernel_rhs is None or _separable_ready))
+
+    def compile(self, y):
+        """Compile the compiled loops this preconditioner uses, or load them from numba's disk cache
+        (a set-up at ``y`` for ``J_sep``'s): what a caller times as compilation, once per process."""
+        global _separable_ready
+        banded.numba_warm()
+        if self._kernel_rhs is not None:
+            self.setup(y)
+            self.n_setups -= 1
+            _separable_ready = True
 
     def setup(self, y):
         """Evaluate ``J_sep`` at ``y``."""
-        compressed = np.asarray(self._jvp(y, self._seeds))
-        sep = np.zeros((self._bands.shape[0], self.nz * self.ns))
-        for d, k, colour in self._scatter:
-            sep[banded.HALF_WIDTH + d, k] = compressed[k, colour]
-        self._bands[:, :, : self.ns] = sep.reshape(-1, self.nz, self.ns)
+        if self._kernel_rhs is not None:
+            from ._separable_numba import separable_bands
+
+            h = ROOT_EPS * max(1.0, float(np.max(np.abs(y))))
+            separable_bands(self._kernel_rhs._state(y), h, self.r, self._bands, *self._kernel_rhs._args)
+            self.n_setups += 1
+            return
+        compressed = np.asarray(self._jvp(y, self._seeds)).reshape(self.nz, self.ns, -1)
+        for d, i, colour in self._scatter:
+            self._bands[banded.HALF_WIDTH + d, i, : self.ns] = compressed[i, :, colour]
         self.n_setups += 1
 
     def factor(self, gamma):
         """LU-factor ``P`` and the cell-sum operator ``I - gamma D L`` (see :meth:`solve`)."""
+        if self.compiled_loops:
+            self._factors, ok = banded.numba_factor(self._bands, gamma, out=self._lu)
+            if ok:
+                self._pivoted = None
+                return
         p = -gamma * self._bands
         p[banded.HALF_WIDTH] += 1.0
         if self.backend == "jax":
@@ -117,10 +170,11 @@ class SeparablePreconditioner:
             if banded.stable(factors, p):
                 self._factors, self._pivoted = factors, None
                 return
+        if self.backend == "jax" or self.compiled_loops:
             self.n_pivoted += 1
         self._factors, self._pivoted = None, banded.lapack_factor(p)
 
-    def solve(self, rvec):
+    def solve(self, rvec, out=None):
         """Apply ``P^-1``, then give each cell's sum ``S = sum_j w_j z_ij`` its exact value.
 
         With the consistent flux the advective fluxes of all classes sum to
@@ -135,12 +189,22 @@ class SeparablePreconditioner:
         keeps the column sum of ``r``, as ``P`` does; the preconditioned
         operator is the identity on the sum mode, and GMRES's corrections keep
         the partition of unity and every class's mass to round-off.
+
+        ``out``, a flat float64 array, receives the result when given (the
+        compiled loops write it there directly); it is returned either way.
         """
-        if self._pivoted is None:
-            return np.asarray(_apply_kernel()(self._factors, rvec, self._w_device))
-        rz = rvec.reshape(self.nz, self.ns)
-        x = banded.lapack_solve(self._pivoted, np.concatenate([rz, (rz @ self._w)[:, None]], axis=1))
-        return _with_exact_sums(x, self._w, np).reshape(-1)
+        if self._pivoted is not None:
+            rz = rvec.reshape(self.nz, self.ns)
+            x = banded.lapack_solve(self._pivoted, np.concatenate([rz, (rz @ self._w)[:, None]], axis=1))
+            z = _with_exact_sums(x, self._w, np).reshape(-1)
+        elif self.backend == "jax":
+            z = np.asarray(_apply_kernel()(self._factors, rvec, self._w_device))
+        else:
+            return banded.numba_solve(self._factors, rvec, self._w, self._work, out)
+        if out is None:
+            return z
+        out[:] = z
+        return out
 
 
 def _difference_quotients(model):
@@ -154,16 +218,21 @@ def _difference_quotients(model):
     shape = (model.nz, model.ns)
     dz = model.grid.dz
 
-    def flux(u, at):
-        return sum(t.decoupled_flux(u.reshape(shape), at, np) for t in model.terms)
-
     def jvp_batch(y, seeds):
+        """``seeds`` holds one seed per row (0/1, boolean); the result one column per seed."""
+        out = np.zeros((y.size, seeds.shape[0]))
         if not model.terms:  # nothing moves: J_sep = 0
-            return np.zeros((y.size, seeds.shape[1]))
+            return out
         at = y.reshape(shape)
-        base = flux(y, at)
+        frozen = [t.frozen_flux(at, np) for t in model.terms]  # what depends on ``at`` alone, once
+
+        def flux(u):
+            return sum(f(u.reshape(shape)) for f in frozen)
+
+        base = flux(y)
         h = ROOT_EPS * max(1.0, float(np.max(np.abs(y))))
-        return np.stack([divergence((flux(y + h * seed, at) - base) / h, dz, np).reshape(-1)
-                         for seed in seeds.T], axis=1)
+        for c, seed in enumerate(seeds):
+            out[:, c] = divergence((flux(y + h * seed) - base) / h, dz, np).reshape(-1)
+        return out
 
     return jvp_batch

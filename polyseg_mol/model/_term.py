@@ -124,6 +124,11 @@ class Term(abc.ABC):
         """
         return self.flux(phi, xp)
 
+    def frozen_flux(self, at, xp):
+        """``phi -> decoupled_flux(phi, at, xp)``, what depends on ``at`` alone evaluated once
+        (the difference quotients of the numpy preconditioner call it for many ``phi``)."""
+        return lambda phi: self.decoupled_flux(phi, at, xp)
+
     def continuous_flux(self, phi, dphi_dz, z, xp):
         """The term's flux (n, ns) of point values ``phi`` (n, ns) with slopes ``dphi_dz`` at heights ``z`` (n,).
 

@@ -261,6 +261,11 @@ class Segregation(Term):
         phi_f, _, _ = self.composition(phi, xp)
         return phi_f * self.velocity(sbar_f, rhobar_f, xp)
 
+    def frozen_flux(self, at, xp):
+        _, sbar_f, rhobar_f = self.face_state(at, xp)
+        v = self.velocity(sbar_f, rhobar_f, xp)
+        return lambda phi: self.composition(phi, xp)[0] * v
+
     # -- the manufactured flux ----------------------------------------------------
     def continuous_flux(self, phi, dphi_dz, z, xp):
         s, w, rho = self.sizes.s, self.sizes.w, self.rho

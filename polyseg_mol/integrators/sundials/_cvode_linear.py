@@ -5,9 +5,10 @@
 - :class:`SparseExact`: the exact Jacobian from coloured forward-mode AD, as
   CSC data for SuperLU_MT.
 - :class:`PreconditionedGMRES`: matrix-free GMRES with Jacobian-vector
-  products (JAX forward mode, or one-sided difference quotients of the numpy
-  RHS) and the size-separable banded preconditioner of
-  :mod:`polyseg_mol.linalg._preconditioner`.
+  products (JAX forward mode, or one-sided difference quotients of the
+  run's RHS) and the size-separable banded preconditioner of
+  :mod:`polyseg_mol.linalg._preconditioner` (its compiled loops timed as
+  compilation, label ``banded (numba)``, when a process first uses them).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import numpy as np
 from ...linalg._jacobian import ColouredJacobian, half_bandwidth, structure
 from ...linalg._preconditioner import ROOT_EPS, SeparablePreconditioner
 from ...model._jax import compiled
+from .._backend import rhs_function
 
 
 class LinearSolver(abc.ABC):
@@ -95,7 +97,11 @@ class PreconditionedGMRES(LinearSolver):
                 stats["linear_solves"] += 1
                 Jv[:] = np.asarray(jvp(y, v))
         else:
-            jv = difference_quotient(model.flat_tendency)
+            if pre.needs_compiling:  # its compiled loops, once per process
+                run.imported("numba")
+                with run.compiling("banded (numba)"):
+                    pre.compile(y0)
+            jv = difference_quotient(rhs_function(model, backend, run, y0))  # the RHS of the run's back end
 
             def jvsolve(t, y, yp, v, Jv):
                 stats["linear_solves"] += 1
@@ -111,7 +117,7 @@ class PreconditionedGMRES(LinearSolver):
             pre.factor(gamma)
 
         def psolve(t, y, yp, rvec, zvec, gamma, delta, lr):
-            zvec[:] = pre.solve(rvec)
+            pre.solve(rvec, out=zvec)
 
         return dict(linsolver="gmres", krylov_dim=settings["krylov_dim"],
                     jactimes=sun.cvode.CVODEJacTimes(None, jvsolve),
