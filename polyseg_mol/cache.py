@@ -40,7 +40,7 @@ import tempfile
 import warnings
 from dataclasses import dataclass
 
-__all__ = ["CacheInfo", "clear", "configure", "directory", "info"]
+__all__ = ["CacheInfo", "clear", "configure", "directory", "info", "numba_directory"]
 
 ENV = "POLYSEG_CACHE_DIR"
 OFF_VALUES = ("", "off", "0", "false", "none")
@@ -72,6 +72,31 @@ def directory() -> str | None:
     if value.strip().lower() in OFF_VALUES:
         return None
     return os.path.abspath(os.path.expanduser(value))
+
+
+def numba_directory() -> str | None:
+    """Where numba keeps the package's compiled kernels on disk, or None when they are not kept.
+
+    ``numba`` inside the :func:`directory` given to :func:`configure` or by
+    ``POLYSEG_CACHE_DIR``, and beside the default ``jax`` directory otherwise
+    (``platformdirs.user_cache_dir("polyseg_mol")/numba``).  None when the
+    cache is off, and when that directory cannot be created or written (a
+    warning on the log, once): the kernels are then compiled in every
+    process.  numba reads it once, when the package's kernels are first
+    loaded; a ``NUMBA_CACHE_DIR`` of the user's own takes precedence
+    (:mod:`polyseg_mol.model._numba`).
+    """
+    path = directory()
+    if path is None:
+        return None
+    path = os.path.join(path if (_configured or ENV in os.environ) else os.path.dirname(path), "numba")
+    reason = _unusable(path)
+    if reason:
+        if path not in _warned:
+            _warned.add(path)
+            log.warning("cache directory %r cannot be used: %s; numba's kernels are not cached", path, reason)
+        return None
+    return path
 
 
 def configure(path) -> None:

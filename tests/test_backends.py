@@ -139,15 +139,23 @@ def test_rheology_does_not_change_the_rhs(random_state):
 # -- the backend option of the methods that can run on either ------------------------
 
 
-def test_auto_backend_switches_on_the_number_of_unknowns():
-    from types import SimpleNamespace
+def test_auto_backend_switches_on_the_number_of_unknowns(monkeypatch):
+    """numba from NUMBA_FROM_UNKNOWNS where its kernel computes the model; otherwise JAX from
+    JAX_FROM_UNKNOWNS; numpy below either (thresholds moved to the model's size, nothing is compiled)."""
+    from polyseg_mol.integrators import _backend
 
-    from polyseg_mol.integrators._backend import JAX_FROM_UNKNOWNS, resolve
-
-    small = SimpleNamespace(n_unknowns=JAX_FROM_UNKNOWNS - 1, forcing=None)
-    large = SimpleNamespace(n_unknowns=JAX_FROM_UNKNOWNS, forcing=None)
-    assert (resolve(small, "auto"), resolve(large, "auto")) == ("numpy", "jax")
-    assert (resolve(large, "numpy"), resolve(small, "jax")) == ("numpy", "jax")
+    model = _model("two", 0.01, False, False)
+    n = model.n_unknowns
+    for threshold, chosen in ((n, "numba"), (n + 1, "numpy")):
+        monkeypatch.setattr(_backend, "NUMBA_FROM_UNKNOWNS", threshold)
+        assert _backend.resolve(model, "auto") == chosen
+    monkeypatch.setattr(_backend, "numba_unsupported", lambda model: "a term of a test")
+    for threshold, chosen in ((n, "jax"), (n + 1, "numpy")):
+        monkeypatch.setattr(_backend, "JAX_FROM_UNKNOWNS", threshold)
+        assert _backend.resolve(model, "auto") == chosen
+    assert (_backend.resolve(model, "numpy"), _backend.resolve(model, "jax")) == ("numpy", "jax")
+    with pytest.raises(ValueError, match="option 'backend': 'numba' cannot evaluate .*: a term of a test"):
+        _backend.resolve(model, "numba")
 
 
 def test_backend_option_is_checked():

@@ -84,8 +84,8 @@ def test_backend_auto_logs_its_choice_and_why(caplog):
         assert _backend.resolve(model, "jax") == "jax"
     auto, forced = caplog.records
     assert auto.name == "polyseg_mol.integrators._backend" and auto.levelno == logging.INFO
-    assert auto.getMessage() == ("backend='auto' chose numpy: 20 unknowns (nz x ns) < JAX_FROM_UNKNOWNS = "
-                                 f"{_backend.JAX_FROM_UNKNOWNS}")
+    assert auto.getMessage() == ("backend='auto' chose numpy: 20 unknowns (nz x ns) < NUMBA_FROM_UNKNOWNS = "
+                                 f"{_backend.NUMBA_FROM_UNKNOWNS}")
     assert forced.levelno == logging.DEBUG and forced.getMessage() == "backend 'jax', as requested"
 
 
@@ -94,7 +94,7 @@ def test_a_solve_logs_the_backend_it_ran_on(caplog):
         result = pm.solve(pm.Scene(**SMALL), "cvode")
     assert result.backend == "numpy"
     assert [r.getMessage() for r in caplog.records if r.name.startswith("polyseg_mol.integrators")] == [
-        f"backend='auto' chose numpy: 20 unknowns (nz x ns) < JAX_FROM_UNKNOWNS = {_backend.JAX_FROM_UNKNOWNS}"]
+        f"backend='auto' chose numpy: 20 unknowns (nz x ns) < NUMBA_FROM_UNKNOWNS = {_backend.NUMBA_FROM_UNKNOWNS}"]
 
 
 def test_persistent_cache_events_are_logged(caplog, monkeypatch):

@@ -1,15 +1,30 @@
-"""Which array library evaluates the RHS of a method that can use either.
+"""Which implementation evaluates the RHS of a method that can use more than one.
 
-A method that needs only the RHS (``cvode``, the ``scipy-*`` steppers) or
-the RHS and Jacobian-vector products (``cvode-gmres``) can evaluate them with
-numpy or with programs compiled by JAX.  A compiled RHS is faster per
-call, but a fresh process first pays for importing JAX and for compiling or
-loading its programs, which is more than a whole solve of a small system
-costs.  ``backend="auto"`` therefore uses numpy below
-:data:`JAX_FROM_UNKNOWNS` unknowns and JAX from there on; ``"numpy"`` and
-``"jax"`` force either.  ``docs/integrators.md`` gives the measurements
-behind the switch.  The choice and its reason are logged (``INFO`` on the
-``polyseg_mol.integrators._backend`` logger) when ``auto`` made it.
+A method that needs only the RHS (``cvode``, the ``scipy-*`` steppers, the
+explicit ``tvd`` schemes) or the RHS and Jacobian-vector products
+(``cvode-gmres``: difference quotients of the RHS, or JAX's forward mode)
+can evaluate them with
+
+- ``"numpy"``: the array-namespace reference, :meth:`Model.tendency`;
+- ``"numba"``: the same arithmetic as compiled loops
+  (:mod:`polyseg_mol.model._numba`), for the package's own terms, shear
+  profiles and limiters and any scene without a manufactured forcing;
+- ``"jax"``: the reference traced and compiled by JAX (not for the ``tvd``
+  schemes, whose compiled form is the ``tvd-jax`` methods).
+
+A compiled RHS is faster per call, but a fresh process first pays for
+importing its library and for compiling or loading the kernel from the
+disk cache (:mod:`polyseg_mol.cache`), which is more than a whole solve of a
+small system costs.  ``backend="auto"`` therefore uses numpy below
+:data:`NUMBA_FROM_UNKNOWNS` unknowns and numba from there on, where the
+kernel computes the model; for a model it does not compute, numpy below
+:data:`JAX_FROM_UNKNOWNS` unknowns and JAX from there on, and numpy for a
+manufactured scene, whose forcing is evaluated with numpy.  ``"numpy"``,
+``"numba"`` and ``"jax"`` force one (``"numba"`` is refused, with the reason,
+for a model the kernel does not compute).  ``docs/integrators.md`` gives the
+measurements behind the switches.  The choice and its reason are logged
+(``INFO`` on the ``polyseg_mol.integrators._backend`` logger) when ``auto``
+made it.
 """
 
 from __future__ import annotations
@@ -17,28 +32,45 @@ from __future__ import annotations
 import logging
 
 from ..model._jax import compiled
+from ..model._numba import kernels, numba_rhs
+from ..model._numba import unsupported as numba_unsupported
 from ._options import Choice
 
-#: unknowns (nz * ns) from which ``backend="auto"`` compiles with JAX
+#: unknowns (nz * ns) from which ``backend="auto"`` uses the numba kernel where it computes the model: a
+#: fresh process's first use of numba (import, set-up, the kernel loaded from the disk cache) is then
+#: repaid by the RHS calls of a typical stiff solve (per-call times: comparisons/bench_kernels.py)
+NUMBA_FROM_UNKNOWNS = 5_000
+
+#: unknowns (nz * ns) from which ``backend="auto"`` compiles with JAX a model the numba kernel does not compute
 JAX_FROM_UNKNOWNS = 100_000
 
 #: values of the ``backend`` option
-BACKENDS = ("auto", "numpy", "jax")
+BACKENDS = ("auto", "numpy", "jax", "numba")
 
 log = logging.getLogger(__name__)
 
 
-def backend_option() -> Choice:
-    """The ``backend`` option of a method that can run on numpy or JAX."""
-    return Choice("backend", "auto", f"RHS on numpy or jax; auto: numpy below {JAX_FROM_UNKNOWNS} unknowns",
-                  choices=BACKENDS)
+def backend_option(choices: tuple[str, ...] = BACKENDS) -> Choice:
+    """The ``backend`` option of a method that can evaluate its RHS in more than one way."""
+    return Choice("backend", "auto", f"RHS on {', '.join(c for c in choices if c != 'auto')}; auto: numpy below "
+                  f"{NUMBA_FROM_UNKNOWNS} unknowns, numba above", choices=choices)
 
 
 def resolve(model, requested: str) -> str:
-    """``"numpy"`` or ``"jax"`` for ``model``, given the ``backend`` option.
+    """``"numpy"``, ``"numba"`` or ``"jax"`` for ``model``, given the ``backend`` option.
 
-    A manufactured scene's forcing is evaluated with numpy, so ``auto`` picks numpy for it.
+    Raises
+    ------
+    ValueError
+        ``requested`` is ``"numba"`` and the kernel does not compute the
+        model (the message says why: a term or shear profile defined
+        outside the package, a manufactured forcing, numba not installed).
     """
+    if requested == "numba":
+        reason = numba_unsupported(model)
+        if reason is not None:
+            raise ValueError(f"option 'backend': 'numba' cannot evaluate this model's RHS: {reason}; "
+                             "use backend='auto' or 'numpy'")
     if requested != "auto":
         log.debug("backend %r, as requested", requested)
         return requested
@@ -46,16 +78,36 @@ def resolve(model, requested: str) -> str:
         log.info("backend='auto' chose numpy: a manufactured scene's forcing is evaluated with numpy")
         return "numpy"
     n = model.n_unknowns
+    reason = numba_unsupported(model)
+    if reason is None:
+        chosen = "numba" if n >= NUMBA_FROM_UNKNOWNS else "numpy"
+        log.info("backend='auto' chose %s: %d unknowns (nz x ns) %s NUMBA_FROM_UNKNOWNS = %d", chosen, n,
+                 ">=" if chosen == "numba" else "<", NUMBA_FROM_UNKNOWNS)
+        return chosen
     chosen = "jax" if n >= JAX_FROM_UNKNOWNS else "numpy"
-    log.info("backend='auto' chose %s: %d unknowns (nz x ns) %s JAX_FROM_UNKNOWNS = %d", chosen, n,
-             ">=" if chosen == "jax" else "<", JAX_FROM_UNKNOWNS)
+    log.info("backend='auto' chose %s: %d unknowns (nz x ns) %s JAX_FROM_UNKNOWNS = %d (no numba kernel: %s)",
+             chosen, n, ">=" if chosen == "jax" else "<", JAX_FROM_UNKNOWNS, reason)
     return chosen
 
 
+def numba_function(model, run, y0):
+    """The model's :class:`~polyseg_mol.model._numba.NumbaRHS`; importing numba the first time counts as the
+    run's compile time (``"import numba"``), and so does compiling the kernel or loading it from the disk
+    cache (``"numba rhs"``), which its first call in the process does."""
+    run.first_time(kernels, "import numba")
+    f = numba_rhs(model)
+    if not f.compiled:
+        with run.compiling("numba rhs"):
+            f(y0)
+    return f
+
+
 def rhs_function(model, backend: str, run, y0):
-    """The flat RHS ``f(y, t)`` on ``backend``; compiling it counts as the run's compile time."""
+    """The flat RHS ``f(y, t)`` on ``backend``; importing and compiling count as the run's compile time."""
     if backend == "numpy":
         return model.flat_tendency
+    if backend == "numba":
+        return numba_function(model, run, y0)
     run.jax()
     f = compiled(model)
     run.warm("rhs", f, y0)

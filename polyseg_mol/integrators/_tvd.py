@@ -30,6 +30,8 @@ from typing import ClassVar
 import numpy as np
 
 from ..model._diagnostics import crossing_time, steady_criterion
+from ..model._numba import unsupported as numba_unsupported
+from ._backend import backend_option, numba_function, resolve
 from ._base import Integrator
 from ._failures import StepFailure
 from ._options import Real, max_steps
@@ -41,11 +43,11 @@ SSPRK2 = ((), (0.5, 0.5, 1.0))
 SSPRK3 = ((), (0.75, 0.25, 1.0), (1.0 / 3.0, 2.0 / 3.0, 0.5))
 
 CFL = Real("cfl", 0.4, "fraction of the stable explicit step", low=0.0, high=1.0, closed_high=True)
-TVD_OPTIONS = (CFL, max_steps(100_000))
+TVD_OPTIONS = (CFL, max_steps(100_000), backend_option(("auto", "numpy", "numba")))
 
 
 class ExplicitTVD(Integrator):
-    """Explicit TVD schemes in Shu-Osher form, stepped with numpy.
+    """Explicit TVD schemes in Shu-Osher form, stepped from Python with numpy arrays.
 
     Options
     -------
@@ -54,6 +56,10 @@ class ExplicitTVD(Integrator):
     max_steps : int
         Steps allowed over the whole run, taken or predicted from the
         stable step; default 100 000.
+    backend : {"auto", "numpy", "numba"}
+        Implementation of the RHS and its step rate (see :mod:`._backend`):
+        the numpy reference or the compiled kernel, which gives the same
+        numbers to round-off; ``auto`` by the number of unknowns.
     """
 
     #: Shu-Osher stages ``(a, b, c)`` after the first forward-Euler stage
@@ -61,7 +67,18 @@ class ExplicitTVD(Integrator):
     options = TVD_OPTIONS
     takes_forcing = True
 
+    @classmethod
+    def unsupported(cls, model, settings):
+        reason = numba_unsupported(model) if settings.get("backend") == "numba" else None
+        return None if reason is None else f"option 'backend': 'numba' cannot evaluate its RHS: {reason}"
+
     def start(self, y0, t_eval, t_end, steady_tol, run):
+        self.backend = resolve(self.model, self.settings["backend"])
+        if self.backend == "numba":
+            kernel = numba_function(self.model, run, y0).tendency_and_rate
+            self._evaluate = lambda u, t: kernel(u)
+        else:
+            self._evaluate = lambda u, t: self.model.tendency_and_rate(u, np, t=t)
         self.phi = self.prev_phi = y0.reshape(self.shape).copy()
         self.y = self.phi.reshape(-1)
         self.dphi, self.rate = self._tendency(self.phi, 0.0)
@@ -94,7 +111,7 @@ class ExplicitTVD(Integrator):
 
     def _tendency(self, u, t):
         self.run.stats["rhs_evals"] += 1
-        return self.model.tendency_and_rate(u, np, t=t)
+        return self._evaluate(u, t)
 
     def _criterion(self, dphi):
         return float(steady_criterion(self.model, dphi)) if self.steady else math.nan

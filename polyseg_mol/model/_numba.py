@@ -1,0 +1,189 @@
+"""The one right-hand side on compiled loops (numba): which models the kernel serves, and its glue.
+
+:func:`numba_rhs` gives a model's flat tendency ``f(y, t=None)`` computed by
+the kernel of :mod:`polyseg_mol.model._numba_kernels`, or None (with the
+reason logged at DEBUG) where the kernel does not compute the model
+(:func:`unsupported`): a term registered outside the package, a shear
+profile defined outside it, a limiter replaced in the registry, or a
+manufactured scene's time-dependent forcing.  Those keep the
+array-namespace reference :meth:`~polyseg_mol.model._model.Model.tendency`,
+which the kernel equals to round-off (``tests/test_numba_kernels.py``).
+
+numba is imported only when a kernel is first asked for; numba's on-disk
+cache of compiled kernels is then pointed at
+:func:`polyseg_mol.cache.numba_directory`, unless the user has set
+``NUMBA_CACHE_DIR``.  The kernel takes every number of the model as an
+argument, so it is compiled (or loaded from that cache) once per process
+and serves every scene.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.util
+import logging
+import os
+
+import numpy as np
+
+from . import _limiters
+from ._shear import Bagnold, Uniform
+from ._terms import Diffusion, Segregation
+
+log = logging.getLogger(__name__)
+
+#: limiter name -> kernel code (each must still be the package's own function in the registry)
+LIMITER_CODES = {"superbee": 0, "minmod": 1, "vanleer": 2, "mc": 3, "koren": 4, "vanalbada": 5, "upwind": 6}
+#: face flux -> kernel code
+FLUX_CODES = {"consistent": 0, "paper": 1}
+#: shear-profile class -> kernel code: 0, ``gammadot / K = 1``; 1, ``table / sbar``
+SHEAR_CODES = {Uniform: 0, Bagnold: 1}
+#: unknowns from which the cells are split between numba's threads (when it has more than one): below,
+#: starting the threads costs more than they save (measured by comparisons/bench_kernels.py, which times
+#: both kernels)
+PARALLEL_FROM_UNKNOWNS = 30_000
+
+
+@functools.cache
+def installed() -> bool:
+    """Whether numba can be imported (without importing it)."""
+    return importlib.util.find_spec("numba") is not None
+
+
+def unsupported(model) -> str | None:
+    """Why the kernel cannot compute ``model``'s tendency, or None when it can."""
+    if model.forcing is not None:
+        return "a manufactured scene's forcing is evaluated with numpy"
+    for term in model.terms:
+        if type(term) is Segregation:
+            if type(term.shear) not in SHEAR_CODES:
+                return f"the shear profile {term.shear.name!r} is defined outside the package"
+            if getattr(_limiters, term.limiter, None) is not _limiters.LIMITERS.get(term.limiter) or \
+                    term.limiter not in LIMITER_CODES:
+                return f"the limiter {term.limiter!r} is not the package's own"
+        elif type(term) is not Diffusion:
+            return f"the term {term.name!r} is not one of the package's own (segregation, diffusion)"
+    if not installed():
+        return "numba is not installed (pip install numba)"
+    return None
+
+
+@functools.cache
+def disk_cache() -> bool:
+    """Import numba and point its on-disk cache at :func:`polyseg_mol.cache.numba_directory` (once per
+    process, before any of the package's kernels is defined); whether kernels are kept on disk.
+
+    A ``NUMBA_CACHE_DIR`` the user has set is left as it is.  A module of
+    kernels passes the result as ``cache=`` to ``numba.njit``.
+    """
+    import numba
+
+    from .. import cache
+
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return True
+    path = cache.numba_directory()
+    if path is None:
+        return False
+    numba.config.CACHE_DIR = path
+    return True
+
+
+@functools.cache
+def kernels():
+    """The kernels module (:mod:`polyseg_mol.model._numba_kernels`); importing it imports numba."""
+    from . import _numba_kernels
+
+    log.debug("numba kernels cached in %s", _numba_kernels.numba.config.CACHE_DIR if _numba_kernels.CACHE
+              else "no directory")
+    return _numba_kernels
+
+
+def _array(values, dtype=float) -> np.ndarray:
+    """A fresh writable C-ordered copy: numba compiles one kernel for writable contiguous arrays."""
+    return np.array(values, dtype=dtype, order="C", copy=True)
+
+
+class NumbaRHS:
+    """A model's tendency on the compiled kernel: ``f(y, t=None)`` on the flat state.
+
+    Made by :func:`numba_rhs`; holds the model's numbers as the kernel's
+    arguments.  :meth:`tendency_and_rate` also gives the explicit step rate
+    of :meth:`~polyseg_mol.model._model.Model.tendency_and_rate`.
+    """
+
+    def __init__(self, model):
+        self.shape = (model.nz, model.ns)
+        ns = model.ns
+        seg = model.segregation
+        diffusion = model.term(Diffusion)
+        s, w = _array(model.sizes.s), _array(model.sizes.w)
+        if seg is not None:
+            order, kappa, inverse, _, weights = seg._kappa_tables
+            rho = None if seg.rho is None else _array(seg.rho)
+            table = seg.depth if SHEAR_CODES[type(seg.shear)] == 1 else np.zeros(1)
+            codes = (LIMITER_CODES[seg.limiter], FLUX_CODES[seg.flux_kind], SHEAR_CODES[type(seg.shear)], 1)
+            C = float(seg.C)
+        else:
+            order = inverse = np.arange(ns)
+            kappa, weights, rho, table, codes, C = s, np.ones((2, ns)), None, np.zeros(1), (0, 0, 0, 0), 0.0
+        codes = codes + (int(diffusion is not None), int(rho is not None))
+        self.D = 0.0 if diffusion is None else float(diffusion.D)
+        self.dz = model.grid.dz
+        self.empty = not model.terms
+        # the rates of Model.tendency_and_rate, term by term in the model's order
+        self._rates = tuple("segregation" if isinstance(t, Segregation) else "diffusion" for t in model.terms)
+        self._args = (_array(codes, np.int64), C, self.D, self.dz, _array(table), s, w,
+                      _array(model.sizes.w * model.sizes.s), w.copy() if rho is None else _array(model.sizes.w * rho),
+                      np.ones(ns) if rho is None else rho, _array(kappa), _array(order, np.int64),
+                      _array(inverse, np.int64), _array(weights[0]), _array(weights[1]))
+        module = kernels()
+        self.parallel = model.n_unknowns >= PARALLEL_FROM_UNKNOWNS and module.numba.config.NUMBA_NUM_THREADS > 1
+        self._kernel = module.tendency_parallel if self.parallel else module.tendency
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the kernel is compiled (or loaded from the disk cache) in this process."""
+        return bool(self._kernel.signatures)
+
+    def _state(self, phi) -> np.ndarray:
+        phi = np.asarray(phi)
+        if not (phi.dtype == np.float64 and phi.flags.c_contiguous and phi.flags.writeable):
+            phi = _array(phi)
+        return phi.reshape(self.shape)
+
+    def tendency_and_rate(self, phi):
+        """``(dphi/dt, rate)`` of the state ``phi`` (nz, ns), as :meth:`Model.tendency_and_rate`."""
+        phi = self._state(phi)
+        out = np.empty(self.shape)
+        if self.empty:
+            out[:] = 0.0
+            return out, 0.0
+        vmax = self._kernel(phi, out, *self._args)
+        rate = 0.0
+        for kind in self._rates:
+            rate = rate + (vmax / self.dz if kind == "segregation" else 2.0 * self.D / self.dz**2)
+        return out, rate
+
+    def tendency(self, phi):
+        """``dphi/dt`` (nz, ns) of the state ``phi``."""
+        return self.tendency_and_rate(phi)[0]
+
+    def __call__(self, y, t=None):
+        """The flat tendency of the flat state ``y`` (``t`` is ignored: the model is autonomous)."""
+        return self.tendency_and_rate(y)[0].reshape(-1)
+
+
+def numba_rhs(model) -> NumbaRHS | None:
+    """The model's flat tendency ``f(y, t=None)`` on the compiled kernel, or None where it is unsupported.
+
+    Imports numba the first time (:func:`kernels`); made once per model
+    (held in its :attr:`~polyseg_mol.model._model.Model.programs`).  The
+    kernel itself compiles, or loads from numba's disk cache, at its first
+    call in the process.
+    """
+    reason = unsupported(model)
+    if reason is not None:
+        log.debug("no numba kernel for this model: %s", reason)
+        return None
+    return model.programs.get("numba-rhs", lambda: NumbaRHS(model))

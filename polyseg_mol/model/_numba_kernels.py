@@ -1,0 +1,372 @@
+"""The right-hand side of eq. 3.2 as loops compiled by numba: the kernels.
+
+The same arithmetic as the array-namespace reference
+(:mod:`~polyseg_mol.model._operators`, :mod:`~polyseg_mol.model._limiters`,
+:mod:`~polyseg_mol.model._terms`), operation for operation where the
+reference's operation is elementwise, written as one pass over the faces:
+each face's limited reconstruction, upwind choice, face means, velocity and
+flux are computed from the four cells around it into work vectors of one
+face's classes, and the divergence of the face below a cell is taken at
+once, so no array of the faces' size is made.  Only the sums over classes,
+which the reference forms by BLAS matrix products, may round differently:
+they are summed in the order of OpenBLAS's x86-64 kernels (fused
+multiply-adds, :func:`fma`), which reproduces most of them bit for bit
+there, and the upwind split of the consistent flux, a discontinuous choice
+where a face's mean equals a class's ``s / rho*``, splits alike.
+
+Every number of a model is an argument (``C``, ``D``, the sizes, weights,
+densities, the order of ``s / rho*``, the shear profile's face table, and
+the codes of limiter, flux and profile), so one compiled kernel serves every
+scene.  Compiled without ``fastmath`` (IEEE arithmetic, as numpy's) and with
+numpy's error model (a division by zero gives ``inf`` or ``nan``, as in the
+reference).  numba's disk cache (:data:`CACHE`) is keyed by this file's time
+stamp only: a change of a constant read from another module (``R_CLIP``,
+``TINY_FACE_MASS``, the codes) needs this file touched or the cache
+cleared.
+
+Importing this module imports numba; the package imports it only when a
+model is first evaluated on the ``numba`` backend.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from numba import types
+from numba.extending import intrinsic
+
+from ._numba import FLUX_CODES, SHEAR_CODES, disk_cache
+from ._operators import R_CLIP
+from ._shear import Bagnold
+from ._terms import TINY_FACE_MASS
+
+#: whether the kernels are kept in numba's on-disk cache (:func:`polyseg_mol.model._numba.disk_cache`)
+CACHE = disk_cache()
+CONSISTENT = FLUX_CODES["consistent"]
+BAGNOLD = SHEAR_CODES[Bagnold]
+
+jit = numba.njit(cache=CACHE, fastmath=False, error_model="numpy")
+inline = numba.njit(cache=CACHE, fastmath=False, error_model="numpy", inline="always")
+
+
+@intrinsic
+def fma(typingctx, a, b, c):
+    """``a * b + c`` rounded once (LLVM's ``fma``), as BLAS products accumulate on machines with FMA."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        return builder.fma(*args)
+
+    return sig, codegen
+
+
+@jit
+def _dot(a, x):
+    """``sum_k a_k x_k`` in four interleaved fused multiply-add chains, as OpenBLAS's ``dgemv`` kernel for
+    x86-64 (Haswell and later) sums the reference's matrix-vector products; a remainder of one to three
+    terms is added last."""
+    m = a.size
+    m1 = m & -4
+    a0 = 0.0
+    a1 = 0.0
+    a2 = 0.0
+    a3 = 0.0
+    for k in range(0, m1, 4):
+        a0 = fma(a[k], x[k], a0)
+        a1 = fma(a[k + 1], x[k + 1], a1)
+        a2 = fma(a[k + 2], x[k + 2], a2)
+        a3 = fma(a[k + 3], x[k + 3], a3)
+    y = (a0 + a2) + (a1 + a3)
+    tail = m - m1
+    if tail == 1:
+        y = fma(a[m1], x[m1], y)
+    elif tail == 2:
+        y = y + fma(a[m1], x[m1], a[m1 + 1] * x[m1 + 1])
+    elif tail == 3:
+        y = y + fma(a[m1 + 2], x[m1 + 2], fma(a[m1], x[m1], a[m1 + 1] * x[m1 + 1]))
+    return y
+
+
+@jit
+def _nanmax(a, b):
+    """``max(a, b)`` propagating NaN as ``np.max`` does."""
+    if a > b or a != a:
+        return a
+    return b
+
+
+@jit
+def _max(a, b):
+    """``np.maximum`` of two floats that are not NaN (a NaN state stays NaN through ``phi`` itself)."""
+    return a if a > b else b
+
+
+@jit
+def _min(a, b):
+    """``np.minimum`` of two floats that are not NaN."""
+    return a if a < b else b
+
+
+# -- the limiters (polyseg_mol.model._limiters), one small function each ---------------------------
+
+
+@jit
+def _superbee(r):
+    return _max(0.0, _max(_min(2.0 * r, 1.0), _min(r, 2.0)))
+
+
+@jit
+def _minmod(r):
+    return _max(0.0, _min(r, 1.0))
+
+
+@jit
+def _vanleer(r):
+    a = abs(r)
+    return (r + a) / (1.0 + a)
+
+
+@jit
+def _mc(r):
+    return _max(0.0, _min(_min(2.0 * r, 0.5 * (1.0 + r)), 2.0))
+
+
+@jit
+def _koren(r):
+    return _max(0.0, _min(_min(2.0 * r, (1.0 + 2.0 * r) / 3.0), 2.0))
+
+
+@jit
+def _vanalbada(r):
+    rp = _max(r, 0.0)
+    return (rp * rp + rp) / (rp * rp + 1.0)
+
+
+@jit
+def _ratio(num, den):
+    """``r = num / den``, clipped to ``|r| <= R_CLIP`` and 0 where ``den == 0``
+    (:func:`~polyseg_mol.model._operators.limited_increment`)."""
+    safe = 1.0 if den == 0 else den
+    bound = R_CLIP * abs(safe)
+    return _min(_max(num, -bound), bound) / safe
+
+
+@inline
+def _reconstruct(phi, f, code, minus, plus):
+    """The limited values at face ``f`` from below (``minus``) and above (``plus``), the state continued by
+    its edge values beyond the walls: :func:`~polyseg_mol.model._operators.reconstruct`.
+
+    One loop per limiter (codes of :data:`polyseg_mol.model._numba.LIMITER_CODES`), each simple enough
+    for the compiler to vectorise; the increment is ``psi(r) * den / 2``.
+    """
+    nz, ns = phi.shape
+    lo, hi = max(f - 1, 0), min(f + 2, nz - 1)
+    g = f + 1
+    if code == 0:
+        for j in range(ns):
+            d = phi[g, j] - phi[f, j]
+            minus[j] = phi[f, j] + 0.5 * _superbee(_ratio(phi[f, j] - phi[lo, j], d)) * d
+            plus[j] = phi[g, j] - 0.5 * _superbee(_ratio(phi[hi, j] - phi[g, j], d)) * d
+    elif code == 1:
+        for j in range(ns):
+            d = phi[g, j] - phi[f, j]
+            minus[j] = phi[f, j] + 0.5 * _minmod(_ratio(phi[f, j] - phi[lo, j], d)) * d
+            plus[j] = phi[g, j] - 0.5 * _minmod(_ratio(phi[hi, j] - phi[g, j], d)) * d
+    elif code == 2:
+        for j in range(ns):
+            d = phi[g, j] - phi[f, j]
+            minus[j] = phi[f, j] + 0.5 * _vanleer(_ratio(phi[f, j] - phi[lo, j], d)) * d
+            plus[j] = phi[g, j] - 0.5 * _vanleer(_ratio(phi[hi, j] - phi[g, j], d)) * d
+    elif code == 3:
+        for j in range(ns):
+            d = phi[g, j] - phi[f, j]
+            minus[j] = phi[f, j] + 0.5 * _mc(_ratio(phi[f, j] - phi[lo, j], d)) * d
+            plus[j] = phi[g, j] - 0.5 * _mc(_ratio(phi[hi, j] - phi[g, j], d)) * d
+    elif code == 4:
+        for j in range(ns):
+            d = phi[g, j] - phi[f, j]
+            minus[j] = phi[f, j] + 0.5 * _koren(_ratio(phi[f, j] - phi[lo, j], d)) * d
+            plus[j] = phi[g, j] - 0.5 * _koren(_ratio(phi[hi, j] - phi[g, j], d)) * d
+    elif code == 5:
+        for j in range(ns):
+            d = phi[g, j] - phi[f, j]
+            minus[j] = phi[f, j] + 0.5 * _vanalbada(_ratio(phi[f, j] - phi[lo, j], d)) * d
+            plus[j] = phi[g, j] - 0.5 * _vanalbada(_ratio(phi[hi, j] - phi[g, j], d)) * d
+    else:  # upwind: psi = 0
+        for j in range(ns):
+            d = phi[g, j] - phi[f, j]
+            minus[j] = phi[f, j] + 0.5 * 0.0 * d
+            plus[j] = phi[g, j] - 0.5 * 0.0 * d
+
+
+# -- the segregation flux (polyseg_mol.model._terms.Segregation) -------------------------------------
+
+
+@jit
+def _cell_moments_range(phi, i0, i1, ws, wr, cell_s, cell_r):
+    """``sum_j w_j s_j phi_ij`` and ``sum_j w_j rho_j phi_ij`` (``wr = w`` without densities) of cells
+    ``i0 .. i1 - 1``."""
+    for i in range(i0, i1):
+        row = phi[i]
+        cell_s[i] = _dot(row, ws)
+        cell_r[i] = _dot(row, wr)
+
+
+@inline
+def _split(minus, plus, kappa, order, wk0, wk1):
+    """The first class (in the order of ``kappa``) that rises: ``Segregation._rising_consistently``.
+
+    The moments of the split sum the classes' terms in the reference's order; the first sum over the
+    classes, a matrix product there, accumulates with fused multiply-adds as BLAS does, so that a face
+    whose mean equals a class's ``kappa`` (a tie between two consistent splits) splits alike.
+    """
+    ns = minus.size
+    base0 = 0.0
+    base1 = 0.0
+    for k in range(ns):
+        m = minus[order[k]]
+        base0 = fma(m, wk0[k], base0)
+        base1 = fma(m, wk1[k], base1)
+    cum0 = 0.0
+    cum1 = 0.0
+    for k in range(ns):
+        jk = order[k]
+        diff = plus[jk] - minus[jk]
+        st0 = diff * wk0[k]
+        st1 = diff * wk1[k]
+        cum0 += st0
+        cum1 += st1
+        if (base0 + cum0 - st0) - kappa[k] * (base1 + cum1 - st1) <= 0:
+            return k
+    return ns
+
+
+@inline
+def _segregation_face(phi, f, lim, flux_kind, shear, C, table, s, w, ws, wr, rho, has_rho, kappa, order,
+                      inverse, wk0, wk1, cell_s, cell_r, minus, plus, vel, out):
+    """The segregation flux of every class through face ``f`` (between cells ``f`` and ``f + 1``) into
+    ``out`` (:meth:`~polyseg_mol.model._terms.Segregation.flux`); returns the face's largest ``|v|``.
+
+    ``cell_s`` and ``cell_r`` hold the cells' size and density moments (the volume moment without
+    densities); ``minus``, ``plus`` and ``vel`` are work vectors of the classes.
+    """
+    ns = phi.shape[1]
+    _reconstruct(phi, f, lim, minus, plus)
+    sbar_c = 0.5 * (cell_s[f] + cell_s[f + 1])
+    rhobar_c = 0.5 * (cell_r[f] + cell_r[f + 1])
+    if flux_kind == CONSISTENT:
+        first = _split(minus, plus, kappa, order, wk0, wk1)
+        for j in range(ns):  # the upwinded face composition, into minus
+            minus[j] = minus[j] if inverse[j] >= first else plus[j]
+    else:  # each class upwinded by the velocity of the cells' means
+        fac = C * table[f] / sbar_c if shear == BAGNOLD else C
+        if has_rho:
+            for j in range(ns):
+                minus[j] = minus[j] if fac * (s[j] / sbar_c - rho[j] / rhobar_c) > 0 else plus[j]
+        else:
+            for j in range(ns):
+                minus[j] = minus[j] if fac * (s[j] / sbar_c - 1.0) > 0 else plus[j]
+    sbar, rhobar = sbar_c, rhobar_c
+    if flux_kind == CONSISTENT:  # the means of the face composition
+        mf = _dot(minus, w)
+        smf = _dot(minus, ws)
+        rmf = _dot(minus, wr) if has_rho else mf
+        if mf > TINY_FACE_MASS:
+            sbar, rhobar = smf / mf, rmf / mf
+    fac = C * table[f] / sbar if shear == BAGNOLD else C
+    if has_rho:
+        for j in range(ns):
+            vel[j] = fac * (s[j] / sbar - rho[j] / rhobar)
+            out[j] = minus[j] * vel[j]
+        vmax = 0.0
+        for j in range(ns):
+            vmax = _nanmax(abs(vel[j]), vmax)
+        return vmax
+    for j in range(ns):
+        out[j] = minus[j] * (fac * (s[j] / sbar - 1.0))
+    # without densities v is monotonic in s, so the largest |v| is the smallest or the largest class's
+    smallest, largest = order[0], order[ns - 1]
+    return _nanmax(abs(fac * (s[smallest] / sbar - 1.0)), abs(fac * (s[largest] / sbar - 1.0)))
+
+
+# -- the tendency --------------------------------------------------------------------------------------
+
+
+@jit
+def _cells(phi, i0, i1, out, codes, C, D, dz, table, s, w, ws, wr, rho, kappa, order, inverse, wk0, wk1,
+           cell_s, cell_r, work):
+    """The tendency of cells ``i0 .. i1 - 1`` into ``out``; returns the largest ``|v|`` of their faces.
+
+    ``codes`` holds (limiter, flux, shear, has segregation, has diffusion, has densities); ``work``
+    (5, ns) holds work vectors.  The flux through the face below cell ``i0`` is computed here too, so
+    that ranges of cells are independent of each other.
+    """
+    nz, ns = phi.shape
+    lim, flux_kind, shear = codes[0], codes[1], codes[2]
+    has_seg, has_diff, has_rho = codes[3] != 0, codes[4] != 0, codes[5] != 0
+    coef = -D / dz
+    minus, plus, vel = work[2], work[3], work[4]
+    p, c = 0, 1  # rows of work holding the fluxes of the face below (p) and above (c) the cell
+    work[p, :] = 0.0  # the base's wall flux
+    vmax = 0.0
+    for i in range(max(i0 - 1, 0), i1):
+        if i < nz - 1:  # face i, between cells i and i + 1
+            if has_seg:
+                vmax = _nanmax(_segregation_face(phi, i, lim, flux_kind, shear, C, table, s, w, ws, wr, rho,
+                                                 has_rho, kappa, order, inverse, wk0, wk1, cell_s, cell_r,
+                                                 minus, plus, vel, work[c]), vmax)
+                if has_diff:
+                    for j in range(ns):
+                        work[c, j] = work[c, j] + coef * (phi[i + 1, j] - phi[i, j])
+            elif has_diff:
+                for j in range(ns):
+                    work[c, j] = coef * (phi[i + 1, j] - phi[i, j])
+            else:
+                work[c, :] = 0.0
+        else:  # the surface's wall flux
+            work[c, :] = 0.0
+        if i >= i0:
+            for j in range(ns):
+                out[i, j] = -(work[c, j] - work[p, j]) / dz
+        p, c = c, p
+    return vmax
+
+
+@jit
+def tendency(phi, out, codes, C, D, dz, table, s, w, ws, wr, rho, kappa, order, inverse, wk0, wk1):
+    """``dphi/dt`` of ``phi`` (nz, ns) into ``out`` (nz, ns); returns the largest ``|v|`` of the
+    segregation velocity over the faces (0 without segregation), one pass over the faces.
+
+    ``table`` is the shear profile's face table (any array for the uniform profile); ``s``, ``w``,
+    ``ws = w s``, ``wr = w rho*`` (``w`` without densities) and ``rho`` (ones without densities) are per
+    class; ``kappa``, ``order``, ``inverse``, ``wk0``, ``wk1`` are the segregation term's tables of the
+    classes in the order of ``s / rho*``.
+    """
+    nz, ns = phi.shape
+    cell_s = np.empty(nz)
+    cell_r = np.empty(nz)
+    if codes[3] != 0:
+        _cell_moments_range(phi, 0, nz, ws, wr, cell_s, cell_r)
+    return _cells(phi, 0, nz, out, codes, C, D, dz, table, s, w, ws, wr, rho, kappa, order, inverse, wk0, wk1,
+                  cell_s, cell_r, np.empty((5, ns)))
+
+
+@numba.njit(cache=CACHE, fastmath=False, error_model="numpy", parallel=True)
+def tendency_parallel(phi, out, codes, C, D, dz, table, s, w, ws, wr, rho, kappa, order, inverse, wk0, wk1):
+    """:func:`tendency` with the cells split into one range per thread of numba's (the same numbers: each
+    face's flux is computed alike)."""
+    nz, ns = phi.shape
+    chunks = min(numba.get_num_threads(), nz)
+    cell_s = np.empty(nz)
+    cell_r = np.empty(nz)
+    if codes[3] != 0:
+        for c in numba.prange(chunks):
+            _cell_moments_range(phi, c * nz // chunks, (c + 1) * nz // chunks, ws, wr, cell_s, cell_r)
+    vmaxes = np.zeros(chunks)
+    for c in numba.prange(chunks):
+        vmaxes[c] = _cells(phi, c * nz // chunks, (c + 1) * nz // chunks, out, codes, C, D, dz, table, s, w, ws,
+                           wr, rho, kappa, order, inverse, wk0, wk1, cell_s, cell_r, np.empty((5, ns)))
+    vmax = 0.0
+    for c in range(chunks):
+        vmax = _nanmax(vmaxes[c], vmax)
+    return vmax
