@@ -4,7 +4,7 @@
 sizes frozen (:meth:`~polyseg_mol.Model.decoupled_tendency`): one
 pentadiagonal system in ``z`` per size class, exact from ``2r + 1``
 coloured JVPs (JAX) or approximated by as many coloured one-sided
-differences (numpy).  The cell sums ``S = sum_j w_j phi_j`` are then given the
+differences (numpy, or one compiled pass of them).  The cell sums ``S = sum_j w_j phi_j`` are then given the
 value of the exact Newton correction, which the frozen coupling misses (see
 :meth:`SeparablePreconditioner.solve`).
 """

@@ -67,14 +67,22 @@ def difference_quotient(f):
 
     ``sigma = sqrt(eps) (1 + |y|) / |v|`` (2-norms) perturbs ``y`` by a
     relative ``sqrt(eps)``, which balances truncation and round-off for a
-    smooth ``f``.
+    smooth ``f``.  ``out``, when given, receives the product (no array is
+    made for it); the values are the same either way.
     """
-    def jv(y, fy, v, t):
+    def jv(y, fy, v, t, out=None):
         norm_v = np.linalg.norm(v)
         if norm_v == 0.0:
-            return np.zeros_like(v)
+            if out is None:
+                return np.zeros_like(v)
+            out[:] = 0.0
+            return out
         sigma = ROOT_EPS * (1.0 + np.linalg.norm(y)) / norm_v
-        return (f(y + sigma * v, t) - fy) / sigma
+        u = np.multiply(v, sigma)
+        u += y  # y + sigma v
+        out = np.subtract(f(u, t), fy, out=out)
+        out /= sigma
+        return out
 
     return jv
 
@@ -106,7 +114,7 @@ class PreconditionedGMRES(LinearSolver):
             def jvsolve(t, y, yp, v, Jv):
                 stats["linear_solves"] += 1
                 stats["rhs_evals"] += 1
-                Jv[:] = jv(y, yp, v, t)
+                jv(y, yp, v, t, out=Jv)
 
         def psetup(t, y, yp, jok, jnew, gamma):
             if not jok:  # otherwise the stored J_sep is refactored with the new gamma
