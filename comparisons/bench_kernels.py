@@ -110,7 +110,7 @@ def kernels(model, y, backends):
     for name, f in rhs.items():
         jv, fy = difference_quotient(f), f(y)
         calls["rhs", name] = lambda f=f: f(y)
-        calls["jvp", name] = lambda jv=jv, fy=fy: jv(y, fy, v, None)
+        calls["jvp", name] = lambda jv=jv, fy=fy: jv(y, fy, v, None, out=out)
     if "jax" in backends:
         import jax
 
