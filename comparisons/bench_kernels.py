@@ -22,8 +22,9 @@ and renormalised):
   of :mod:`polyseg_mol.linalg._banded_numba`, ``jax`` by the compiled scans;
   the solve after a set-up and a factorisation at gamma = 0.1.
 
-Each time is the minimum over ``--repeats`` rounds of a batch of calls long
-enough to time (at least ``--batch-ms``); the table gives ns per unknown and
+Each time is the minimum over ``--repeats`` rounds, interleaved over the
+quantities, of a batch of calls long enough to time (at least
+``--batch-ms``); the table gives ns per unknown and
 the ratio to the probe of the same N.  The last lines give what the
 preconditioner's compiled loops cost once in a fresh process (importing
 numba and loading them from a warm disk cache, and compiling them into a
@@ -67,6 +68,7 @@ from polyseg_mol.model._numba import installed as numba_installed
 GRIDS = {200: (20, 10), 8000: (200, 40), 100_000: (1000, 100), 1_000_000: (2000, 500)}
 QUICK = (200, 8000)
 GAMMA = 0.1
+WARM_UP_S = 0.6  # each callable is called for this long before it is timed (numba's threads take ~0.5 s)
 
 
 def scene(nz, ns):
@@ -80,19 +82,24 @@ def state(sc, model):
     return (phi / (phi @ model.sizes.w)[:, None]).reshape(-1)
 
 
-def best_time(fn, repeats, batch_s):
-    """Minimum over ``repeats`` rounds of the mean time of one call in a batch of at least ``batch_s``."""
-    fn()
-    start = time.perf_counter()
-    fn()
-    once = time.perf_counter() - start
-    calls = max(1, int(batch_s / max(once, 1e-9)))
-    best = once
-    for _ in range(repeats):
+def best_times(calls, repeats, batch_s):
+    """``{key: seconds}``: per callable, the minimum over ``repeats`` rounds of the mean time of one call
+    in a batch of at least ``batch_s``; the rounds are interleaved over the callables, so that a burst of
+    load on a shared machine hits one round of each rather than every round of one."""
+    sizes, best = {}, {}
+    for key, fn in calls.items():
         start = time.perf_counter()
-        for _ in range(calls):
+        while time.perf_counter() - start < WARM_UP_S:  # steady state: caches, a thread pool's start-up
+            once = time.perf_counter()
             fn()
-        best = min(best, (time.perf_counter() - start) / calls)
+            once = time.perf_counter() - once
+        sizes[key], best[key] = max(1, int(batch_s / max(once, 1e-9))), once
+    for _ in range(repeats):
+        for key, fn in calls.items():
+            start = time.perf_counter()
+            for _ in range(sizes[key]):
+                fn()
+            best[key] = min(best[key], (time.perf_counter() - start) / sizes[key])
     return best
 
 
@@ -141,7 +148,7 @@ def measure(sizes, backends, repeats, batch_s):
         sc = scene(nz, ns)
         model = pm.Model.from_scene(sc)
         y = state(sc, model)
-        times = {key: best_time(fn, repeats, batch_s) for key, fn in kernels(model, y, backends).items()}
+        times = best_times(kernels(model, y, backends), repeats, batch_s)
         probe = times["probe", "numpy"]
         for (what, backend), t in times.items():
             rows.append(dict(N=n, nz=nz, ns=ns, what=what, backend=backend, seconds=t,
