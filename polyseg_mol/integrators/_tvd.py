@@ -46,6 +46,27 @@ CFL = Real("cfl", 0.4, "fraction of the stable explicit step", low=0.0, high=1.0
 TVD_OPTIONS = (CFL, max_steps(100_000), backend_option(("auto", "numpy", "numba")))
 
 
+def _euler(phi, dt, dphi):
+    return phi + dt * dphi
+
+
+def _convex(a, phi, b, u, dt, du):
+    return a * phi + b * (u + dt * du)
+
+
+def _numba_stages(run, phi):
+    """The stage arithmetic as compiled loops (the same operations; no temporaries), compiled or loaded
+    from the disk cache on first use in the process as ``"numba stages"``."""
+    from ..model._numba import kernels
+
+    module = kernels()
+    euler, convex = module.euler_stage, module.convex_stage
+    if not (euler.signatures and convex.signatures):
+        with run.compiling("numba stages"):
+            convex(1.0, phi, 0.5, euler(phi, 0.1, phi), 0.1, phi)
+    return euler, convex
+
+
 class ExplicitTVD(Integrator):
     """Explicit TVD schemes in Shu-Osher form, stepped from Python with numpy arrays.
 
@@ -77,8 +98,10 @@ class ExplicitTVD(Integrator):
         if self.backend == "numba":
             kernel = numba_function(self.model, run, y0).tendency_and_rate
             self._evaluate = lambda u, t: kernel(u)
+            self._euler, self._convex = _numba_stages(run, y0.reshape(self.shape))
         else:
             self._evaluate = lambda u, t: self.model.tendency_and_rate(u, np, t=t)
+            self._euler, self._convex = _euler, _convex
         self.phi = self.prev_phi = y0.reshape(self.shape).copy()
         self.y = self.phi.reshape(-1)
         self.dphi, self.rate = self._tendency(self.phi, 0.0)
@@ -126,10 +149,10 @@ class ExplicitTVD(Integrator):
 
     def advance(self, t_next, budget):
         dt, t_new = self.step_size(t_next)
-        u = self.phi + dt * self.dphi
+        u = self._euler(self.phi, dt, self.dphi)
         for a, b, c in self.stages[1:]:
             du, _ = self._tendency(u, self.t + c * dt)
-            u = a * self.phi + b * (u + dt * du)
+            u = self._convex(a, self.phi, b, u, dt, du)
         self.prev_phi, self.phi, self.y = self.phi, u, u.reshape(-1)
         self.t_old, self.t = self.t, t_new
         self.dphi, self.rate = self._tendency(u, t_new)

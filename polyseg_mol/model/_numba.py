@@ -38,10 +38,12 @@ LIMITER_CODES = {"superbee": 0, "minmod": 1, "vanleer": 2, "mc": 3, "koren": 4, 
 FLUX_CODES = {"consistent": 0, "paper": 1}
 #: shear-profile class -> kernel code: 0, ``gammadot / K = 1``; 1, ``table / sbar``
 SHEAR_CODES = {Uniform: 0, Bagnold: 1}
-#: unknowns from which the cells are split between numba's threads (when it has more than one): below,
-#: starting the threads costs more than they save (measured by comparisons/bench_kernels.py, which times
-#: both kernels)
-PARALLEL_FROM_UNKNOWNS = 30_000
+#: unknowns from which the cells are split between numba's threads (NUMBA_NUM_THREADS, default one per core).
+#: Threads pay only where a call's work dwarfs waking them, and only on cores that are free: on a machine
+#: whose cores are all busy a call waits for the scheduler to run its other threads and is several times
+#: slower than on one thread (set NUMBA_NUM_THREADS=1 there).  Serial and split kernels give the same
+#: numbers.  comparisons/bench_kernels.py times the kernel a model gets.
+PARALLEL_FROM_UNKNOWNS = 200_000
 
 
 @functools.cache
@@ -140,6 +142,7 @@ class NumbaRHS:
         module = kernels()
         self.parallel = model.n_unknowns >= PARALLEL_FROM_UNKNOWNS and module.numba.config.NUMBA_NUM_THREADS > 1
         self._kernel = module.tendency_parallel if self.parallel else module.tendency
+        self._numba = module.numba
 
     @property
     def compiled(self) -> bool:
@@ -159,7 +162,10 @@ class NumbaRHS:
         if self.empty:
             out[:] = 0.0
             return out, 0.0
-        vmax = self._kernel(phi, out, *self._args)
+        if self.parallel:
+            vmax = self._kernel(phi, out, *self._args, self._numba.get_num_threads())
+        else:
+            vmax = self._kernel(phi, out, *self._args)
         rate = 0.0
         for kind in self._rates:
             rate = rate + (vmax / self.dz if kind == "segregation" else 2.0 * self.D / self.dz**2)

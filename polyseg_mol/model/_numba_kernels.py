@@ -352,11 +352,12 @@ def tendency(phi, out, codes, C, D, dz, table, s, w, ws, wr, rho, kappa, order, 
 
 
 @numba.njit(cache=CACHE, fastmath=False, error_model="numpy", parallel=True)
-def tendency_parallel(phi, out, codes, C, D, dz, table, s, w, ws, wr, rho, kappa, order, inverse, wk0, wk1):
-    """:func:`tendency` with the cells split into one range per thread of numba's (the same numbers: each
-    face's flux is computed alike)."""
+def tendency_parallel(phi, out, codes, C, D, dz, table, s, w, ws, wr, rho, kappa, order, inverse, wk0, wk1,
+                      chunks):
+    """:func:`tendency` with the cells split into ``chunks`` ranges for numba's threads (the same numbers:
+    each face's flux is computed alike)."""
     nz, ns = phi.shape
-    chunks = min(numba.get_num_threads(), nz)
+    chunks = min(chunks, nz)
     cell_s = np.empty(nz)
     cell_r = np.empty(nz)
     if codes[3] != 0:
@@ -370,3 +371,28 @@ def tendency_parallel(phi, out, codes, C, D, dz, table, s, w, ws, wr, rho, kappa
     for c in range(chunks):
         vmax = _nanmax(vmaxes[c], vmax)
     return vmax
+
+
+# -- the explicit schemes' stage arithmetic (polyseg_mol.integrators._tvd) -----------------------------
+
+
+@jit
+def euler_stage(phi, dt, dphi):
+    """``phi + dt dphi``, a new array: the numpy expression's operations in its order."""
+    out = np.empty_like(phi)
+    nz, ns = phi.shape
+    for i in range(nz):
+        for j in range(ns):
+            out[i, j] = phi[i, j] + dt * dphi[i, j]
+    return out
+
+
+@jit
+def convex_stage(a, phi, b, u, dt, du):
+    """``a phi + b (u + dt du)``, a new array: the numpy expression's operations in its order."""
+    out = np.empty_like(phi)
+    nz, ns = phi.shape
+    for i in range(nz):
+        for j in range(ns):
+            out[i, j] = a * phi[i, j] + b * (u[i, j] + dt * du[i, j])
+    return out
