@@ -242,10 +242,57 @@ def _split(minus, plus, kappa, order, wk0, wk1):
 
 
 @inline
+def _compose(minus, plus, inverse, first, w, ws):
+    """The consistent face composition into ``minus`` (class ``j`` from below where it is at or after the
+    split ``first`` in the order of ``kappa``) and its moments ``(sum w phi_f, sum w s phi_f)``, summed as
+    :func:`_dot` sums, in the same pass."""
+    m = minus.size
+    m1 = m & -4
+    a0 = 0.0
+    a1 = 0.0
+    a2 = 0.0
+    a3 = 0.0
+    b0 = 0.0
+    b1 = 0.0
+    b2 = 0.0
+    b3 = 0.0
+    for k in range(0, m1, 4):
+        c0 = minus[k] if inverse[k] >= first else plus[k]
+        c1 = minus[k + 1] if inverse[k + 1] >= first else plus[k + 1]
+        c2 = minus[k + 2] if inverse[k + 2] >= first else plus[k + 2]
+        c3 = minus[k + 3] if inverse[k + 3] >= first else plus[k + 3]
+        minus[k], minus[k + 1], minus[k + 2], minus[k + 3] = c0, c1, c2, c3
+        a0 = fma(c0, w[k], a0)
+        a1 = fma(c1, w[k + 1], a1)
+        a2 = fma(c2, w[k + 2], a2)
+        a3 = fma(c3, w[k + 3], a3)
+        b0 = fma(c0, ws[k], b0)
+        b1 = fma(c1, ws[k + 1], b1)
+        b2 = fma(c2, ws[k + 2], b2)
+        b3 = fma(c3, ws[k + 3], b3)
+    for k in range(m1, m):
+        minus[k] = minus[k] if inverse[k] >= first else plus[k]
+    mf = (a0 + a2) + (a1 + a3)
+    smf = (b0 + b2) + (b1 + b3)
+    tail = m - m1
+    if tail == 1:
+        mf = fma(minus[m1], w[m1], mf)
+        smf = fma(minus[m1], ws[m1], smf)
+    elif tail == 2:
+        mf = mf + fma(minus[m1], w[m1], minus[m1 + 1] * w[m1 + 1])
+        smf = smf + fma(minus[m1], ws[m1], minus[m1 + 1] * ws[m1 + 1])
+    elif tail == 3:
+        mf = mf + fma(minus[m1 + 2], w[m1 + 2], fma(minus[m1], w[m1], minus[m1 + 1] * w[m1 + 1]))
+        smf = smf + fma(minus[m1 + 2], ws[m1 + 2], fma(minus[m1], ws[m1], minus[m1 + 1] * ws[m1 + 1]))
+    return mf, smf
+
+
+@inline
 def _segregation_face(phi, f, lim, flux_kind, shear, C, table, s, w, ws, wr, rho, has_rho, kappa, order,
-                      inverse, wk0, wk1, cell_s, cell_r, minus, plus, vel, out):
+                      inverse, wk0, wk1, cell_s, cell_r, minus, plus, vel, out, coef, has_diff):
     """The segregation flux of every class through face ``f`` (between cells ``f`` and ``f + 1``) into
-    ``out`` (:meth:`~polyseg_mol.model._terms.Segregation.flux`); returns the face's largest ``|v|``.
+    ``out`` (:meth:`~polyseg_mol.model._terms.Segregation.flux`), the diffusion flux ``coef (phi_{f+1} -
+    phi_f)`` added where ``has_diff``; returns the face's largest ``|v|``.
 
     ``cell_s`` and ``cell_r`` hold the cells' size and density moments (the volume moment without
     densities); ``minus``, ``plus`` and ``vel`` are work vectors of the classes.
@@ -254,10 +301,12 @@ def _segregation_face(phi, f, lim, flux_kind, shear, C, table, s, w, ws, wr, rho
     _reconstruct(phi, f, lim, minus, plus)
     sbar_c = 0.5 * (cell_s[f] + cell_s[f + 1])
     rhobar_c = 0.5 * (cell_r[f] + cell_r[f + 1])
-    if flux_kind == CONSISTENT:
-        first = _split(minus, plus, kappa, order, wk0, wk1)
-        for j in range(ns):  # the upwinded face composition, into minus
-            minus[j] = minus[j] if inverse[j] >= first else plus[j]
+    sbar, rhobar = sbar_c, rhobar_c
+    if flux_kind == CONSISTENT:  # the upwinded face composition, into minus, and its means
+        mf, smf = _compose(minus, plus, inverse, _split(minus, plus, kappa, order, wk0, wk1), w, ws)
+        rmf = _dot(minus, wr) if has_rho else mf
+        if mf > TINY_FACE_MASS:
+            sbar, rhobar = smf / mf, rmf / mf
     else:  # each class upwinded by the velocity of the cells' means
         fac = C * table[f] / sbar_c if shear == BAGNOLD else C
         if has_rho:
@@ -266,24 +315,27 @@ def _segregation_face(phi, f, lim, flux_kind, shear, C, table, s, w, ws, wr, rho
         else:
             for j in range(ns):
                 minus[j] = minus[j] if fac * (s[j] / sbar_c - 1.0) > 0 else plus[j]
-    sbar, rhobar = sbar_c, rhobar_c
-    if flux_kind == CONSISTENT:  # the means of the face composition
-        mf = _dot(minus, w)
-        smf = _dot(minus, ws)
-        rmf = _dot(minus, wr) if has_rho else mf
-        if mf > TINY_FACE_MASS:
-            sbar, rhobar = smf / mf, rmf / mf
     fac = C * table[f] / sbar if shear == BAGNOLD else C
+    g = f + 1
     if has_rho:
-        for j in range(ns):
-            vel[j] = fac * (s[j] / sbar - rho[j] / rhobar)
-            out[j] = minus[j] * vel[j]
+        if has_diff:
+            for j in range(ns):
+                vel[j] = fac * (s[j] / sbar - rho[j] / rhobar)
+                out[j] = minus[j] * vel[j] + coef * (phi[g, j] - phi[f, j])
+        else:
+            for j in range(ns):
+                vel[j] = fac * (s[j] / sbar - rho[j] / rhobar)
+                out[j] = minus[j] * vel[j]
         vmax = 0.0
         for j in range(ns):
             vmax = _nanmax(abs(vel[j]), vmax)
         return vmax
-    for j in range(ns):
-        out[j] = minus[j] * (fac * (s[j] / sbar - 1.0))
+    if has_diff:
+        for j in range(ns):
+            out[j] = minus[j] * (fac * (s[j] / sbar - 1.0)) + coef * (phi[g, j] - phi[f, j])
+    else:
+        for j in range(ns):
+            out[j] = minus[j] * (fac * (s[j] / sbar - 1.0))
     # without densities v is monotonic in s, so the largest |v| is the smallest or the largest class's
     smallest, largest = order[0], order[ns - 1]
     return _nanmax(abs(fac * (s[smallest] / sbar - 1.0)), abs(fac * (s[largest] / sbar - 1.0)))
@@ -314,10 +366,7 @@ def _cells(phi, i0, i1, out, codes, C, D, dz, table, s, w, ws, wr, rho, kappa, o
             if has_seg:
                 vmax = _nanmax(_segregation_face(phi, i, lim, flux_kind, shear, C, table, s, w, ws, wr, rho,
                                                  has_rho, kappa, order, inverse, wk0, wk1, cell_s, cell_r,
-                                                 minus, plus, vel, work[c]), vmax)
-                if has_diff:
-                    for j in range(ns):
-                        work[c, j] = work[c, j] + coef * (phi[i + 1, j] - phi[i, j])
+                                                 minus, plus, vel, work[c], coef, has_diff), vmax)
             elif has_diff:
                 for j in range(ns):
                     work[c, j] = coef * (phi[i + 1, j] - phi[i, j])
