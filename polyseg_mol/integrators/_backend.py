@@ -36,9 +36,12 @@ from ..model._numba import kernels, numba_rhs
 from ..model._numba import unsupported as numba_unsupported
 from ._options import Choice
 
-#: unknowns (nz * ns) from which ``backend="auto"`` uses the numba kernel where it computes the model: a
-#: fresh process's first use of numba (import, set-up, the kernel loaded from the disk cache) is then
-#: repaid by the RHS calls of a typical stiff solve (per-call times: comparisons/bench_kernels.py)
+#: unknowns (nz * ns) from which ``backend="auto"`` uses the numba kernel where it computes the model.  A
+#: fresh process first pays for numba (its import and set-up, the kernel loaded from the disk cache: about a
+#: second); from here the RHS calls of an explicit run, or of the solves of a sweep, save more than that,
+#: while one stiff solve in a fresh process breaks even at a few times this size (its compile-free time is
+#: shorter at any size).  Per-call times: comparisons/bench_kernels.py; the first use was timed in fresh
+#: processes, from a cold and a warm disk cache.
 NUMBA_FROM_UNKNOWNS = 5_000
 
 #: unknowns (nz * ns) from which ``backend="auto"`` compiles with JAX a model the numba kernel does not compute
