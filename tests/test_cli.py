@@ -457,7 +457,7 @@ def test_run_backend_and_cache_options(capsys, tmp_path, monkeypatch):
     assert "method           cvode-gmres (RHS on numpy)\n" in out and "program cache" not in out
     assert cache.directory() == str(tmp_path / "programs")
     assert main(["run", "paper-fig2", "--backend", "jax"]) == 2
-    assert "option 'backend' is not understood by method 'tvd'" in capsys.readouterr().err
+    assert "option 'backend' of method 'tvd': must be one of 'auto', 'numpy', 'numba'" in capsys.readouterr().err
     assert main(["run", "paper-fig2", "--cache-dir", str(tmp_path), "--no-cache"]) == 2
     assert "not allowed with argument" in capsys.readouterr().err
     monkeypatch.undo()
