@@ -24,6 +24,11 @@ environment or the default is a warning, once, when JAX is first set up,
 and the cache is off: the setting outlives the command that meets it, and
 compiling without a cache still gives the same numbers.
 
+The kernels of the ``numba`` backend are kept by numba itself, in
+:func:`numba_directory` (``numba`` inside a configured directory, beside
+``jax`` by default; off when this cache is off), unless ``NUMBA_CACHE_DIR``
+is set; :func:`info` and :func:`clear` count and remove JAX's entries only.
+
 The command line: ``polyseg cache info`` and ``polyseg cache clear``, and
 ``polyseg run --cache-dir DIR`` / ``--no-cache``.
 
