@@ -9,6 +9,7 @@ documentation, which read the source and never run it.
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import sys
 
 
@@ -29,7 +30,9 @@ def lazy(package: str, names: dict[str, str], modules: dict[str, str] | None = N
     tuple of callable
         ``(__getattr__, __dir__)``, to assign in the package's namespace.
         A name once resolved is stored in the package, so that later uses
-        cost a plain attribute look-up.
+        cost a plain attribute look-up.  Any other submodule is imported
+        when asked for, as an eager ``__init__`` would have made it an
+        attribute.
     """
     modules = modules or {}
 
@@ -38,6 +41,8 @@ def lazy(package: str, names: dict[str, str], modules: dict[str, str] | None = N
             value = getattr(importlib.import_module(names[name], package), name)
         elif name in modules:
             value = importlib.import_module(modules[name], package)
+        elif not name.startswith("__") and importlib.util.find_spec(f"{package}.{name}"):
+            value = importlib.import_module(f"{package}.{name}")  # a submodule, as after an eager import
         else:
             raise AttributeError(f"module {package!r} has no attribute {name!r}")
         setattr(sys.modules[package], name, value)

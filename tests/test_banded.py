@@ -268,7 +268,7 @@ def _separable_cases():
 
     for limiter in pm.LIMITERS:
         for flux in ("consistent", "paper"):
-            for shear in PROFILES:
+            for shear in [n for n, cls in PROFILES.items() if cls.__module__.startswith("polyseg_mol.")]:
                 for density in (None, (1.0, 1.5, 2.0)):
                     yield limiter, flux, shear, density
 

@@ -6,6 +6,7 @@ contract and adds what a layers contract cannot see: cycles between modules of o
 
 from __future__ import annotations
 
+import logging
 import pathlib
 
 import grimp
@@ -22,7 +23,13 @@ def graph():
 
 def test_layer_contract_is_kept():
     config = pathlib.Path(__file__).parents[1] / "pyproject.toml"  # its [tool.importlinter] contracts
-    assert lint_imports(config_filename=str(config), no_cache=True, no_logo=True) == EXIT_STATUS_SUCCESS
+    loggers = [logging.getLogger(name) for name in logging.root.manager.loggerDict]
+    enabled = [logger for logger in loggers if not logger.disabled]
+    try:
+        assert lint_imports(config_filename=str(config), no_cache=True, no_logo=True) == EXIT_STATUS_SUCCESS
+    finally:  # import-linter's logging set-up disables every logger that exists: the package's, for later tests
+        for logger in enabled:
+            logger.disabled = False
 
 
 def test_only_the_command_line_imports_the_package_root(graph):

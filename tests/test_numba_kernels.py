@@ -66,11 +66,13 @@ def _check(model, rng):
         np.testing.assert_array_equal(f(phi.reshape(-1)), got.reshape(-1))
 
 
+#: the package's own shear profiles (another test module registers one of its own)
+OWN_PROFILES = [name for name, cls in PROFILES.items() if cls.__module__.startswith("polyseg_mol.")]
 # every limiter x flux x profile x densities x diffusion, on bins and discrete sizes; segregation off,
 # one class, and many classes on fewer combinations
 CASES = [dict(limiter=lim, flux=flux, shear=shear, density=dens, D=D, C=0.7, kind=kind, ns=4, nz=7)
          for lim, flux, shear, dens, D, kind in itertools.product(
-             sorted(LIMITERS), ("consistent", "paper"), sorted(PROFILES), (False, True), (0.0, 0.01),
+             sorted(LIMITERS), ("consistent", "paper"), sorted(OWN_PROFILES), (False, True), (0.0, 0.01),
              ("bins", "discrete"))]
 CASES += [dict(limiter="superbee", flux="consistent", shear="bagnold", density=False, D=0.01, C=0.0,
                kind="bins", ns=3, nz=5),
@@ -127,7 +129,7 @@ def test_a_term_of_a_user_keeps_numpy():
     from polyseg_mol.model._terms import Diffusion
 
     class Drift(Diffusion):  # a subclass is not the package's term
-        name = "test-drift"
+        name = "test-numba-drift"
         slot = True
 
         @classmethod
@@ -137,10 +139,10 @@ def test_a_term_of_a_user_keeps_numpy():
     try:
         base = Model.from_scene(_scene("minmod", "paper", "bagnold", False, 0.01, 0.7, "bins", 3, 5))
         model = Model(grid=base.grid, sizes=base.sizes, terms=(base.terms[0], Drift(grid=base.grid, D=0.01)))
-        assert "test-drift" in _numba.unsupported(model)
+        assert "test-numba-drift" in _numba.unsupported(model)
         assert _backend.resolve(model, "auto") == "numpy"
     finally:
-        TERMS.remove("test-drift")
+        TERMS.remove("test-numba-drift")
 
 
 def test_tvd_on_the_kernel_matches_numpy_and_counts_its_compilation(monkeypatch):
@@ -167,3 +169,22 @@ def test_auto_picks_numba_numpy_or_jax_as_documented(monkeypatch):
     assert result.backend == "numba"
     with pytest.raises(ValueError, match="option 'backend' is not understood by method 'cvode-sparse'"):
         pm.solve(Scene.builtin("paper-fig2"), "cvode-sparse", backend="numba")  # always JAX
+
+
+def test_cached_kernels_are_kept_per_set_of_kernel_sources(tmp_path):
+    """numba checks a cached kernel against its own file's time stamp only: a kernel calling a function
+    of another module would be loaded stale after that module changed.  The cache directory is named
+    by a digest of every kernel module's source, so changing any of them gives a new directory."""
+    from polyseg_mol.model._numba import kernels_fingerprint
+
+    (tmp_path / "model").mkdir()
+    (tmp_path / "linalg").mkdir()
+    (tmp_path / "model" / "_numba_kernels.py").write_text("def f(): return g()\n")
+    (tmp_path / "linalg" / "_banded_numba.py").write_text("def g(): return 1\n")
+    (tmp_path / "model" / "_terms.py").write_text("x = 1\n")
+    before = kernels_fingerprint("0.68.1", tmp_path)
+    (tmp_path / "model" / "_terms.py").write_text("x = 2\n")  # not a kernel module
+    assert kernels_fingerprint("0.68.1", tmp_path) == before
+    (tmp_path / "linalg" / "_banded_numba.py").write_text("def g(): return 2\n")  # a callee changed
+    assert kernels_fingerprint("0.68.1", tmp_path) != before
+    assert kernels_fingerprint("0.69.0", tmp_path) != kernels_fingerprint("0.68.1", tmp_path)

@@ -509,7 +509,8 @@ BAD_INTEGER = st.one_of(st.integers(max_value=0), st.sampled_from([1.5, "10", Tr
 #: per method: option name -> values it refuses
 BAD_OPTIONS = {
     "tvd": {"cfl": _bad_real(0.0, 1.0, True), "max_steps": BAD_INTEGER,
-            "rtol": st.just(1e-3), "atol": st.just(1e-6), "backend": st.just("numpy"), "foo": st.just(1)},
+            "rtol": st.just(1e-3), "atol": st.just(1e-6), "backend": st.sampled_from(["jax", "gpu", 1]),
+            "foo": st.just(1)},
     "cvode": {"rtol": st.one_of(_bad_real(0.0, 1.0, False, none=False), st.floats(1e-300, 1e-14)),
               "atol": _bad_real(0.0, 1.0, False, none=False), "max_steps": BAD_INTEGER,
               "lmm": st.sampled_from(["bdf", "Gear", 1, None]), "backend": st.sampled_from(["gpu", 1, None]),

@@ -25,7 +25,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ..model._numba import disk_cache
+from ..model._numba_setup import disk_cache
 
 #: whether the kernels are kept in numba's on-disk cache
 CACHE = disk_cache()

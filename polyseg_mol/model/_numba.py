@@ -20,36 +20,25 @@ and serves every scene.
 from __future__ import annotations
 
 import functools
-import importlib.util
 import logging
-import os
 
 import numpy as np
 
 from . import _limiters
-from ._shear import Bagnold, Uniform
+from ._numba_setup import FLUX_CODES, LIMITER_CODES, SHEAR_CODES, disk_cache, installed, kernels_fingerprint
 from ._terms import Diffusion, Segregation
+
+__all__ = ["FLUX_CODES", "LIMITER_CODES", "PARALLEL_FROM_UNKNOWNS", "SHEAR_CODES", "NumbaRHS", "disk_cache",
+           "installed", "kernels", "kernels_fingerprint", "numba_rhs", "unsupported"]
 
 log = logging.getLogger(__name__)
 
-#: limiter name -> kernel code (each must still be the package's own function in the registry)
-LIMITER_CODES = {"superbee": 0, "minmod": 1, "vanleer": 2, "mc": 3, "koren": 4, "vanalbada": 5, "upwind": 6}
-#: face flux -> kernel code
-FLUX_CODES = {"consistent": 0, "paper": 1}
-#: shear-profile class -> kernel code: 0, ``gammadot / K = 1``; 1, ``table / sbar``
-SHEAR_CODES = {Uniform: 0, Bagnold: 1}
 #: unknowns from which the cells are split between numba's threads (NUMBA_NUM_THREADS, default one per core).
 #: Threads pay only where a call's work dwarfs waking them, and only on cores that are free: on a machine
 #: whose cores are all busy a call waits for the scheduler to run its other threads and is several times
 #: slower than on one thread (set NUMBA_NUM_THREADS=1 there).  Serial and split kernels give the same
 #: numbers.  comparisons/bench_kernels.py times the kernel a model gets.
 PARALLEL_FROM_UNKNOWNS = 200_000
-
-
-@functools.cache
-def installed() -> bool:
-    """Whether numba can be imported (without importing it)."""
-    return importlib.util.find_spec("numba") is not None
 
 
 def unsupported(model) -> str | None:
@@ -68,27 +57,6 @@ def unsupported(model) -> str | None:
     if not installed():
         return "numba is not installed (pip install numba)"
     return None
-
-
-@functools.cache
-def disk_cache() -> bool:
-    """Import numba and point its on-disk cache at :func:`polyseg_mol.cache.numba_directory` (once per
-    process, before any of the package's kernels is defined); whether kernels are kept on disk.
-
-    A ``NUMBA_CACHE_DIR`` the user has set is left as it is.  A module of
-    kernels passes the result as ``cache=`` to ``numba.njit``.
-    """
-    import numba
-
-    from .. import cache
-
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        return True
-    path = cache.numba_directory()
-    if path is None:
-        return False
-    numba.config.CACHE_DIR = path
-    return True
 
 
 @functools.cache

@@ -33,8 +33,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ._numba import FLUX_CODES, SHEAR_CODES
 from ._numba_primitives import CACHE, _dot, _nanmax, _reconstruct, fma, inline, jit
+from ._numba_setup import FLUX_CODES, SHEAR_CODES
 from ._shear import Bagnold
 from ._terms import TINY_FACE_MASS
 

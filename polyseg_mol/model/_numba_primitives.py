@@ -16,7 +16,7 @@ import numba
 from numba import types
 from numba.extending import intrinsic
 
-from ._numba import disk_cache
+from ._numba_setup import disk_cache
 from ._operators import R_CLIP
 
 #: whether the kernels are kept in numba's on-disk cache (:func:`polyseg_mol.model._numba.disk_cache`)
