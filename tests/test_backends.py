@@ -140,7 +140,8 @@ def test_rheology_does_not_change_the_rhs(random_state):
 
 
 def test_auto_backend_switches_on_the_number_of_unknowns(monkeypatch):
-    """numba from NUMBA_FROM_UNKNOWNS where its kernel computes the model; otherwise JAX from
+    """numba from NUMBA_FROM_UNKNOWNS (STIFF_NUMBA_FROM_UNKNOWNS for an implicit solve) where its kernel
+    computes the model; otherwise JAX from
     JAX_FROM_UNKNOWNS; numpy below either (thresholds moved to the model's size, nothing is compiled)."""
     from polyseg_mol.integrators import _backend
 
@@ -148,7 +149,11 @@ def test_auto_backend_switches_on_the_number_of_unknowns(monkeypatch):
     n = model.n_unknowns
     for threshold, chosen in ((n, "numba"), (n + 1, "numpy")):
         monkeypatch.setattr(_backend, "NUMBA_FROM_UNKNOWNS", threshold)
+        monkeypatch.setattr(_backend, "STIFF_NUMBA_FROM_UNKNOWNS", threshold + 1)  # an implicit solve's own switch
         assert _backend.resolve(model, "auto") == chosen
+        assert _backend.resolve(model, "auto", implicit=True) == "numpy"
+        monkeypatch.setattr(_backend, "STIFF_NUMBA_FROM_UNKNOWNS", threshold)
+        assert _backend.resolve(model, "auto", implicit=True) == chosen
     monkeypatch.setattr(_backend, "numba_unsupported", lambda model: "a term of a test")
     for threshold, chosen in ((n, "jax"), (n + 1, "numpy")):
         monkeypatch.setattr(_backend, "JAX_FROM_UNKNOWNS", threshold)

@@ -161,10 +161,13 @@ def test_tvd_on_the_kernel_matches_numpy_and_counts_its_compilation(monkeypatch)
 
 def test_auto_picks_numba_numpy_or_jax_as_documented(monkeypatch):
     small = Model.from_scene(Scene.builtin("paper-fig2"))
-    assert small.n_unknowns < _backend.NUMBA_FROM_UNKNOWNS <= _backend.JAX_FROM_UNKNOWNS
+    assert small.n_unknowns < _backend.NUMBA_FROM_UNKNOWNS <= _backend.STIFF_NUMBA_FROM_UNKNOWNS
+    assert _backend.STIFF_NUMBA_FROM_UNKNOWNS <= _backend.JAX_FROM_UNKNOWNS
     assert _backend.resolve(small, "auto") == "numpy"
     monkeypatch.setattr(_backend, "NUMBA_FROM_UNKNOWNS", small.n_unknowns)
     assert _backend.resolve(small, "auto") == "numba"
+    assert _backend.resolve(small, "auto", implicit=True) == "numpy"
+    monkeypatch.setattr(_backend, "STIFF_NUMBA_FROM_UNKNOWNS", small.n_unknowns)
     result = pm.solve(Scene.builtin("paper-fig2").override({"t_end": 0.5}), "cvode")
     assert result.backend == "numba"
     with pytest.raises(ValueError, match="option 'backend' is not understood by method 'cvode-sparse'"):

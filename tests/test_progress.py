@@ -94,7 +94,8 @@ def test_a_solve_logs_the_backend_it_ran_on(caplog):
         result = pm.solve(pm.Scene(**SMALL), "cvode")
     assert result.backend == "numpy"
     assert [r.getMessage() for r in caplog.records if r.name.startswith("polyseg_mol.integrators")] == [
-        f"backend='auto' chose numpy: 20 unknowns (nz x ns) < NUMBA_FROM_UNKNOWNS = {_backend.NUMBA_FROM_UNKNOWNS}"]
+        "backend='auto' chose numpy: 20 unknowns (nz x ns) < STIFF_NUMBA_FROM_UNKNOWNS = "
+        f"{_backend.STIFF_NUMBA_FROM_UNKNOWNS}"]
 
 
 def test_persistent_cache_events_are_logged(caplog, monkeypatch):

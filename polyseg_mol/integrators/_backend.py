@@ -16,8 +16,9 @@ A compiled RHS is faster per call, but a fresh process first pays for
 importing its library and for compiling or loading the kernel from the
 disk cache (:mod:`polyseg_mol.cache`), which is more than a whole solve of a
 small system costs.  ``backend="auto"`` therefore uses numpy below
-:data:`NUMBA_FROM_UNKNOWNS` unknowns and numba from there on, where the
-kernel computes the model; for a model it does not compute, numpy below
+:data:`NUMBA_FROM_UNKNOWNS` unknowns (:data:`STIFF_NUMBA_FROM_UNKNOWNS` for an
+implicit solve) and numba from there on, where the kernel computes the
+model; for a model it does not compute, numpy below
 :data:`JAX_FROM_UNKNOWNS` unknowns and JAX from there on, and numpy for a
 manufactured scene, whose forcing is evaluated with numpy.  ``"numpy"``,
 ``"numba"`` and ``"jax"`` force one (``"numba"`` is refused, with the reason,
@@ -44,6 +45,12 @@ from ._options import Choice
 #: processes, from a cold and a warm disk cache.
 NUMBA_FROM_UNKNOWNS = 5_000
 
+#: the same switch for one implicit solve (cvode, cvode-gmres, scipy-*), whose fewer RHS calls repay numba's
+#: first use in a fresh process only on larger systems: cvode-gmres on the integrator benchmark's scene at
+#: rtol 1e-5, each run a fresh process with a warm disk cache, was 8 % slower end to end on numba at
+#: 8000 unknowns and 32 % faster at 20 000 (comparisons/bench_speed.py's child, with backend= forced)
+STIFF_NUMBA_FROM_UNKNOWNS = 10_000
+
 #: unknowns (nz * ns) from which ``backend="auto"`` compiles with JAX a model the numba kernel does not compute
 JAX_FROM_UNKNOWNS = 100_000
 
@@ -55,12 +62,15 @@ log = logging.getLogger(__name__)
 
 def backend_option(choices: tuple[str, ...] = BACKENDS) -> Choice:
     """The ``backend`` option of a method that can evaluate its RHS in more than one way."""
-    return Choice("backend", "auto", f"RHS on {', '.join(c for c in choices if c != 'auto')}; auto: numpy below "
-                  f"{NUMBA_FROM_UNKNOWNS} unknowns, numba above", choices=choices)
+    return Choice("backend", "auto", f"RHS on {', '.join(c for c in choices if c != 'auto')}; auto: numba from "
+                  f"{NUMBA_FROM_UNKNOWNS} unknowns (explicit) or {STIFF_NUMBA_FROM_UNKNOWNS} (implicit) where it "
+                  "computes the model, else numpy", choices=choices)
 
 
-def resolve(model, requested: str) -> str:
-    """``"numpy"``, ``"numba"`` or ``"jax"`` for ``model``, given the ``backend`` option.
+def resolve(model, requested: str, implicit: bool = False) -> str:
+    """``"numpy"``, ``"numba"`` or ``"jax"`` for ``model``, given the ``backend`` option; ``auto`` uses
+    numba from :data:`NUMBA_FROM_UNKNOWNS` unknowns, or :data:`STIFF_NUMBA_FROM_UNKNOWNS` for an
+    ``implicit`` solve.
 
     Raises
     ------
@@ -83,9 +93,11 @@ def resolve(model, requested: str) -> str:
     n = model.n_unknowns
     reason = numba_unsupported(model)
     if reason is None:
-        chosen = "numba" if n >= NUMBA_FROM_UNKNOWNS else "numpy"
-        log.info("backend='auto' chose %s: %d unknowns (nz x ns) %s NUMBA_FROM_UNKNOWNS = %d", chosen, n,
-                 ">=" if chosen == "numba" else "<", NUMBA_FROM_UNKNOWNS)
+        name = "STIFF_NUMBA_FROM_UNKNOWNS" if implicit else "NUMBA_FROM_UNKNOWNS"
+        numba_from = globals()[name]
+        chosen = "numba" if n >= numba_from else "numpy"
+        log.info("backend='auto' chose %s: %d unknowns (nz x ns) %s %s = %d", chosen, n,
+                 ">=" if chosen == "numba" else "<", name, numba_from)
         return chosen
     chosen = "jax" if n >= JAX_FROM_UNKNOWNS else "numpy"
     log.info("backend='auto' chose %s: %d unknowns (nz x ns) %s JAX_FROM_UNKNOWNS = %d (no numba kernel: %s)",

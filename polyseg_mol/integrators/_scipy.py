@@ -59,7 +59,7 @@ class ScipyIntegrator(Integrator):
 
     def start(self, y0, t_eval, t_end, steady_tol, run):
         integrate = run.imported("scipy.integrate")
-        self.backend = resolve(self.model, self.settings["backend"])
+        self.backend = resolve(self.model, self.settings["backend"], implicit=True)
         self._f = rhs_function(self.model, self.backend, run, y0)
         cls = getattr(integrate, self.solver_class)
         self.solver = cls(lambda t, y: run.rhs(y, t), 0.0, y0, t_end, rtol=self.settings["rtol"],

@@ -47,7 +47,8 @@ class CVODE(SundialsIntegrator):
 
     def start(self, y0, t_eval, t_end, steady_tol, run):
         sun = run.imported("sksundae")
-        self.backend = resolve(self.model, self.settings.get("backend", type(self).backend))
+        requested = self.settings.get("backend", type(self).backend)
+        self.backend = resolve(self.model, requested, implicit=True)
         f = self._f = rhs_function(self.model, self.backend, run, y0)
         stats = run.stats
 
