@@ -232,6 +232,11 @@ ANNOUNCE = {
 }
 
 
+#: a child's first lines: Ctrl-C as at a terminal.  A command started in the background of a
+#: non-interactive shell (a CI script's ``cmd &``) runs with SIGINT ignored, which its children inherit
+#: and Python then keeps, so the tests' children would never see the SIGINT they are sent
+AT_A_TERMINAL = "import signal\nsignal.signal(signal.SIGINT, signal.default_int_handler)\n"
+
 #: seconds a child may take after the signal, or to start and finish: a net against a hang, generous
 #: because a loaded machine slows a fresh process (importing JAX) several times; pass or fail is
 #: decided by the exit status and the messages
@@ -241,7 +246,7 @@ SAFETY = 120
 def cli_announcing(moment, args):
     """``python -m polyseg_mol args`` in a child that prints ``moment`` on stdout when it gets there
     (:data:`ANNOUNCE`); returns the process once it has."""
-    child = f"SAFETY = {SAFETY}\n" + textwrap.dedent(ANNOUNCE[moment]) + textwrap.dedent("""
+    child = f"SAFETY = {SAFETY}\n" + AT_A_TERMINAL + textwrap.dedent(ANNOUNCE[moment]) + textwrap.dedent("""
         import sys
         from polyseg_mol.__main__ import console
         sys.argv = ["polyseg", *sys.argv[1:]]
@@ -286,7 +291,7 @@ def test_an_interrupt_that_leaves_the_work_running_ends_the_process_without_fina
     cannot end safely: the entry point's exit status flushes the output and ends the process at once
     (no atexit handler runs), with the command's code.  The interrupted wait must still see the work
     running, which ``Thread.join`` interrupted by Ctrl-C misreports in Python 3.11."""
-    child = textwrap.dedent("""
+    child = AT_A_TERMINAL + textwrap.dedent("""
         import atexit, os, signal, time
         from polyseg_mol.cli._signals import exit_status, interruptible, work_left_running
         print("done", interruptible(lambda: 7), work_left_running(), exit_status(0))
