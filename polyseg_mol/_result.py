@@ -41,7 +41,7 @@ class Result:
         Time at which the paper's steady criterion was met, when the run was
         asked to stop there.
     backend : str
-        ``"numpy"`` or ``"jax"``: the array library that evaluated the RHS.
+        ``"numpy"``, ``"numba"`` or ``"jax"``: what evaluated the RHS.
     compile_times : dict
         ``compile_time`` by program, e.g. ``{"import jax": 2.1, "rhs": 0.3}``.
     closest_steady : tuple of float or None

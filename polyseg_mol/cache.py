@@ -27,7 +27,9 @@ compiling without a cache still gives the same numbers.
 The kernels of the ``numba`` backend are kept by numba itself, in
 :func:`numba_directory` (``numba`` inside a configured directory, beside
 ``jax`` by default; off when this cache is off), unless ``NUMBA_CACHE_DIR``
-is set; :func:`info` and :func:`clear` count and remove JAX's entries only.
+is set; :func:`info` and :func:`clear` count and remove JAX's entries and
+those kernels (in the package's directory only, never a ``NUMBA_CACHE_DIR``
+of the user's).
 
 The command line: ``polyseg cache info`` and ``polyseg cache clear``, and
 ``polyseg run --cache-dir DIR`` / ``--no-cache``.
@@ -51,6 +53,8 @@ ENV = "POLYSEG_CACHE_DIR"
 OFF_VALUES = ("", "off", "0", "false", "none")
 #: suffixes of the files JAX's cache writes (an entry and its access time)
 ENTRY_SUFFIXES = ("-cache", "-atime")
+#: numba's files of a cached kernel: its index (one per kernel), then its compiled code
+KERNEL_SUFFIXES = (".nbi", ".nbc")
 #: the standard cache-directory tag (https://bford.info/cachedir/), written on first use
 TAG_NAME = "CACHEDIR.TAG"
 TAG_TEXT = ("Signature: 8a477f597d28d172789f06886806bc55\n"
@@ -91,10 +95,9 @@ def numba_directory() -> str | None:
     loaded; a ``NUMBA_CACHE_DIR`` of the user's own takes precedence
     (:mod:`polyseg_mol.model._numba`).
     """
-    path = directory()
+    path = _numba_path()
     if path is None:
         return None
-    path = os.path.join(path if (_configured or ENV in os.environ) else os.path.dirname(path), "numba")
     reason = _unusable(path)
     if reason:
         if path not in _warned:
@@ -102,6 +105,14 @@ def numba_directory() -> str | None:
             log.warning("cache directory %r cannot be used: %s; numba's kernels are not cached", path, reason)
         return None
     return path
+
+
+def _numba_path() -> str | None:
+    """:func:`numba_directory`'s path, not created or probed."""
+    path = directory()
+    if path is None:
+        return None
+    return os.path.join(path if (_configured or ENV in os.environ) else os.path.dirname(path), "numba")
 
 
 def configure(path) -> None:
@@ -189,13 +200,18 @@ class CacheInfo:
     directory: str | None
     entries: int
     size_bytes: int
+    #: numba's directory of the package's compiled kernels, their number and size on disk
+    kernel_directory: str | None = None
+    kernels: int = 0
+    kernel_bytes: int = 0
 
     def __str__(self) -> str:
         if self.directory is None:
             return "cache            off"
         return (f"cache            {self.directory}\n"
                 f"entries          {self.entries}\n"
-                f"size             {self.size_bytes / 2**20:.1f} MiB")
+                f"size             {self.size_bytes / 2**20:.1f} MiB\n"
+                f"numba kernels    {self.kernels} ({self.kernel_bytes / 2**20:.1f} MiB) in {self.kernel_directory}")
 
 
 def _entries(path):
@@ -206,30 +222,45 @@ def _entries(path):
     return [os.path.join(path, n) for n in names if n.endswith(ENTRY_SUFFIXES)]
 
 
+def _kernel_files(path) -> list[str]:
+    """numba's index (``.nbi``) and compiled (``.nbc``) files anywhere under ``path``."""
+    if path is None:
+        return []
+    return [os.path.join(root, n) for root, _, names in os.walk(path) for n in names
+            if n.endswith(KERNEL_SUFFIXES)]
+
+
 def info() -> CacheInfo:
-    """The cache directory, its number of compiled programs and their size on disk."""
+    """The cache directory, its number of compiled programs and their size on disk, and the same of
+    numba's kernels (one index file per kernel)."""
     path = directory()
     if path is None:
         return CacheInfo(None, 0, 0)
     files = _entries(path)
     size = sum(os.path.getsize(f) for f in files if os.path.isfile(f))
-    return CacheInfo(path, sum(f.endswith(ENTRY_SUFFIXES[0]) for f in files), size)
+    kernel_path = _numba_path()
+    kernels = _kernel_files(kernel_path)
+    return CacheInfo(path, sum(f.endswith(ENTRY_SUFFIXES[0]) for f in files), size, kernel_path,
+                     sum(f.endswith(KERNEL_SUFFIXES[0]) for f in kernels),
+                     sum(os.path.getsize(f) for f in kernels if os.path.isfile(f)))
 
 
 def clear() -> int:
-    """Delete the compiled programs in the cache directory; return how many.
+    """Delete the compiled programs in the cache directory and numba's kernels; return how many.
 
-    Only files named like JAX's cache entries are removed, so pointing the
-    cache at a directory that holds other files never deletes those.
+    Only files named like JAX's cache entries and numba's index and compiled
+    files are removed, so pointing the cache at a directory that holds other
+    files never deletes those.
     """
     path = directory()
     if path is None:
         return 0
     removed = 0
-    for f in _entries(path):
+    for f, counted in [(f, ENTRY_SUFFIXES[0]) for f in _entries(path)] + \
+            [(f, KERNEL_SUFFIXES[0]) for f in _kernel_files(_numba_path())]:
         try:
             os.remove(f)
         except FileNotFoundError:
             continue
-        removed += f.endswith(ENTRY_SUFFIXES[0])
+        removed += f.endswith(counted)
     return removed

@@ -66,12 +66,20 @@ def test_clear_removes_only_cache_entries(monkeypatch, tmp_path, capsys):
     monkeypatch.setenv(cache.ENV, str(tmp_path))
     for name in ("jit_f-abc-cache", "jit_f-abc-atime", "jit_g-def-cache", "notes.txt"):
         (tmp_path / name).write_bytes(b"12345")
-    assert (cache.info().entries, cache.info().size_bytes) == (2, 15)
+    kernels = tmp_path / "numba" / "0123abcd" / "polyseg_mol" / "model"  # numba mirrors the source's path
+    kernels.mkdir(parents=True)
+    for name in ("_numba_kernels.tendency-40.py311.nbi", "_numba_kernels.tendency-40.py311.1.nbc", "notes.txt"):
+        (kernels / name).write_bytes(b"123")
+    found = cache.info()
+    assert (found.entries, found.size_bytes, found.kernels, found.kernel_bytes) == (2, 15, 1, 6)
     assert main(["cache", "info"]) == 0
-    assert f"cache            {tmp_path}\nentries          2\n" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert f"cache            {tmp_path}\nentries          2\n" in printed
+    assert f"numba kernels    1 (0.0 MiB) in {tmp_path / 'numba'}" in printed
     assert main(["cache", "clear"]) == 0
-    assert "removed 2 compiled programs" in capsys.readouterr().out
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
+    assert "removed 3 compiled programs and kernels" in capsys.readouterr().out
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt", "numba"]
+    assert [p.name for p in kernels.iterdir()] == ["notes.txt"]
 
 
 RUN_TWICE = """

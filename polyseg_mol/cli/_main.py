@@ -200,7 +200,7 @@ def _cmd_cache(args) -> int:
     from .. import cache
 
     if args.action == "clear":
-        print(f"removed {cache.clear()} compiled programs from {cache.directory() or '(cache off)'}")
+        print(f"removed {cache.clear()} compiled programs and kernels from {cache.directory() or '(cache off)'}")
     else:
         print(cache.info())
     return EXIT_OK

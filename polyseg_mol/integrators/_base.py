@@ -179,7 +179,7 @@ class Integrator(abc.ABC):
         The Newton matrix is built from the exact Jacobian (automatic
         differentiation), not from difference quotients or an approximation.
     backend : str
-        ``"numpy"`` or ``"jax"``: the array library of the RHS; a method with
+        ``"numpy"``, ``"numba"`` or ``"jax"``: what evaluates the RHS; a method with
         a ``backend`` option sets it in :meth:`start`.
     settings : dict
         Option name -> value of this run (instance attribute).

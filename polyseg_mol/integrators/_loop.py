@@ -77,7 +77,7 @@ class RawSolution:
     compile_times : dict
         Program label -> seconds of ``compile_time`` (``{"rhs": ..., "import jax": ...}``).
     backend : str
-        ``"numpy"`` or ``"jax"``: the array library of the RHS.
+        ``"numpy"``, ``"numba"`` or ``"jax"``: what evaluated the RHS.
     closest_steady : tuple of float, or None
         ``(criterion, t)``: the smallest criterion seen at a step's end, when a
         steady stop was asked for and not reached.
