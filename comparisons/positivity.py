@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections import Counter
 
 import polyseg_mol as pm
 from polyseg_mol.studies import extreme_scenes
@@ -108,10 +109,7 @@ def _exception(record) -> str:
 
 
 def _counts(values) -> str:
-    counts = {}
-    for v in values:
-        counts[v or "none"] = counts.get(v or "none", 0) + 1
-    return ", ".join(f"{k} {n}" for k, n in sorted(counts.items()))
+    return ", ".join(f"{k} {n}" for k, n in sorted(Counter(v or "none" for v in values).items()))
 
 
 if __name__ == "__main__":
