@@ -22,13 +22,15 @@ __version__ = "0.1.0"
 
 logging.getLogger(__name__).addHandler(logging.NullHandler())
 
-__all__ = ["LIMITERS", "METHODS", "Grid", "Layer", "Model", "Progress", "Result", "Scene", "SceneError", "SizeClasses",
-           "SolverError", "SteadyStateNotReached", "builtin_scenes", "cache", "exact", "load", "reductions",
-           "segregation_time", "solve", "studies", "sweep", "convergence",
-           "work_precision", "stability"]
+__all__ = ["LIMITERS", "METHODS", "Attempt", "Choice", "ErrorEstimate", "EstimatePart", "Grid", "Layer", "Model",
+           "Progress", "Result", "Scene", "SceneError", "SizeClasses", "SolverError", "SteadyStateNotReached",
+           "accuracy", "builtin_scenes", "cache", "estimate_error", "exact", "load", "reductions",
+           "segregation_time", "solve", "studies", "sweep", "convergence", "work_precision", "stability"]
 
 __getattr__, __dir__ = lazy(__name__, {
     "Result": "._result", "load": "._result",
+    "Attempt": "._records", "Choice": "._records", "ErrorEstimate": "._records", "EstimatePart": "._records",
+    "estimate_error": ".accuracy",
     "SteadyStateNotReached": "._solve", "segregation_time": "._solve", "solve": "._solve",
     "SceneError": ".errors", "SolverError": ".errors",
     "METHODS": ".integrators",
@@ -36,13 +38,15 @@ __getattr__, __dir__ = lazy(__name__, {
     "LIMITERS": ".model", "Grid": ".model", "Model": ".model", "SizeClasses": ".model",
     "Layer": ".problem", "Scene": ".problem", "builtin_scenes": ".problem",
     "convergence": ".studies", "stability": ".studies", "sweep": ".studies", "work_precision": ".studies",
-}, modules={"cache": ".cache", "exact": ".exact", "reductions": ".reductions", "studies": ".studies",
-            "plotting": ".io.plotting"})
+}, modules={"accuracy": ".accuracy", "cache": ".cache", "exact": ".exact", "reductions": ".reductions",
+            "studies": ".studies", "plotting": ".io.plotting"})
 
 if TYPE_CHECKING:
-    from . import cache, exact, reductions, studies
+    from . import accuracy, cache, exact, reductions, studies
+    from ._records import Attempt, Choice, ErrorEstimate, EstimatePart
     from ._result import Result, load
     from ._solve import SteadyStateNotReached, segregation_time, solve
+    from .accuracy import estimate_error
     from .errors import SceneError, SolverError
     from .integrators import METHODS
     from .io import plotting  # noqa: F401 -- not in __all__: a star import loads no matplotlib

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from ._records import Choice, ErrorEstimate, plain, same, stored
 from .io._datasets import DatasetParts
 from .io._netcdf import CONVENTIONS, package_version
 from .model._diagnostics import steady_criterion
@@ -52,6 +53,12 @@ class Result:
         scene, method and output times (``rtol``, ``atol``, ``steady_tol`` and
         method options such as ``cfl``): ``solve(r.scene, r.method, t_eval,
         **r.options)`` with the run's ``t_eval`` runs it again.
+    error_estimate : ErrorEstimate or None
+        The run's estimated time and space errors, where asked for
+        (``solve(..., estimate_error=True)``, ``error=``, or
+        :func:`~polyseg_mol.estimate_error`).
+    choice : Choice or None
+        How ``method="auto"`` or ``error=`` chose the run, with every attempt.
 
     Notes
     -----
@@ -77,6 +84,8 @@ class Result:
     compile_times: dict | None = None
     closest_steady: tuple[float, float] | None = None
     options: dict = field(default_factory=dict)
+    error_estimate: ErrorEstimate | None = None
+    choice: Choice | None = None
 
     def __eq__(self, other):
         if not isinstance(other, Result):
@@ -84,9 +93,11 @@ class Result:
         if self is other:
             return True
         return (self.scene == other.scene and self.method == other.method and self.backend == other.backend
-                and _same(self.options, other.options) and _same(self.stats, other.stats)
-                and _same(self.compile_times or {}, other.compile_times or {})
-                and _same(self.t_steady, other.t_steady) and _same(self.closest_steady, other.closest_steady)
+                and same(self.options, other.options) and same(self.stats, other.stats)
+                and same(self.compile_times or {}, other.compile_times or {})
+                and same(self.t_steady, other.t_steady) and same(self.closest_steady, other.closest_steady)
+                and same(_record(self.error_estimate), _record(other.error_estimate))
+                and same(_record(self.choice), _record(other.choice))
                 and np.array_equal(self.t, other.t) and np.array_equal(self.phi, other.phi, equal_nan=True))
 
     __hash__ = None  # equal results hold equal arrays, which have no hash
@@ -239,12 +250,15 @@ class Result:
                  "title": f"{self.scene.name} solved by {self.method}", "method": self.method,
                  "backend": self.backend, "shear": self.model.shear.name,
                  "scene_name": self.scene.name, "scene_toml": self.scene.to_toml(), "source": "polyseg_mol"}
-        attrs["options"] = json.dumps(self.options, default=_plain)
-        attrs["compile_times"] = json.dumps(self.compile_times or {}, default=_plain)
+        attrs["options"] = json.dumps(self.options, default=plain)
+        attrs["compile_times"] = json.dumps(self.compile_times or {}, default=plain)
         if self.t_steady is not None:
             attrs["t_steady"] = self.t_steady
         if self.closest_steady is not None:
             attrs["closest_steady"] = [float(v) for v in self.closest_steady]
+        for name in ("error_estimate", "choice"):
+            if getattr(self, name) is not None:
+                attrs[name] = json.dumps(getattr(self, name).to_dict(), default=plain)
         attrs.update({f"stats_{k}": (math.nan if v is None else v) for k, v in self.stats.items()})
         attrs.update({f"invariant_{k}": v for k, v in self.invariants.items()})
         return DatasetParts(data, coords, attrs)
@@ -327,14 +341,16 @@ class Result:
         if parts.dims("phi") != ("t", "z", "s") or phi.shape != (t.size, model.nz, model.ns):
             raise ValueError(f"phi: expected dimensions (t, z, s) of shape ({t.size}, {model.nz}, {model.ns}) "
                              f"for its scene, got {parts.dims('phi')} of shape {phi.shape}")
-        stats = {k[len("stats_"):]: _attr(v) for k, v in attrs.items() if k.startswith("stats_")}
+        stats = {k[len("stats_"):]: stored(v) for k, v in attrs.items() if k.startswith("stats_")}
         closest = attrs.get("closest_steady")
         return cls(scene=scene, model=model, method=str(attrs["method"]), t=t, phi=phi, stats=stats,
                    t_steady=None if "t_steady" not in attrs else float(attrs["t_steady"]),
                    backend=str(attrs.get("backend", "numpy")),
                    compile_times=json.loads(str(attrs.get("compile_times", "{}"))),
                    closest_steady=None if closest is None else tuple(float(v) for v in np.ravel(closest)),
-                   options=json.loads(str(attrs.get("options", "{}"))))
+                   options=json.loads(str(attrs.get("options", "{}"))),
+                   error_estimate=_from_json(ErrorEstimate, attrs.get("error_estimate")),
+                   choice=_from_json(Choice, attrs.get("choice")))
 
 
 def load(path) -> Result:
@@ -367,33 +383,9 @@ def _restore(state: dict) -> Result:
     return Result(model=Model.from_scene(state["scene"]), **state)
 
 
-def _plain(value):
-    """A numpy scalar as the Python number JSON can write."""
-    if isinstance(value, np.generic):
-        return value.item()
-    raise TypeError(f"options: {value!r} ({type(value).__name__}) cannot be saved")
+def _record(record):
+    return None if record is None else record.to_dict()
 
 
-def _attr(value):
-    """A stored statistic as ``solve`` gives it: NaN (``"n/a"`` in older files) as None, numpy numbers as
-    int or float."""
-    if isinstance(value, str):
-        return None if value == "n/a" else value
-    if isinstance(value, (float, np.floating)) and math.isnan(value):
-        return None
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.floating):
-        return float(value)
-    return value
-
-
-def _same(a, b) -> bool:
-    """Equal, with NaN equal to NaN, through dicts, tuples and lists."""
-    if isinstance(a, dict) and isinstance(b, dict):
-        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
-    if isinstance(a, (tuple, list)) and isinstance(b, (tuple, list)):
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
-    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
-        return True
-    return bool(a == b)
+def _from_json(cls, text):
+    return None if text is None else cls.from_dict(json.loads(str(text)))

@@ -2,92 +2,29 @@
 
 from __future__ import annotations
 
-import contextlib
-import inspect
 import math
 
 import numpy as np
 
 from ._result import Result
-from .errors import SceneError
-from .integrators import get_integrator
-from .io._progress import Progress, TimeBar
-from .model._model import model_and_initial_state
-from .problem._scene import Scene
+from ._run import check_positive, check_scene, run
 
 
-def _check_scene(scene) -> Scene:
-    if not isinstance(scene, Scene):
-        raise SceneError(f"scene: expected a polyseg_mol.Scene, got {type(scene).__name__}; build one "
-                         "with Scene(...), Scene.from_dict(...), Scene.from_toml(path) or Scene.builtin(name)")
-    return scene
-
-
-def _check_positive(name, value):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{name}: must be a positive finite number, got {value!r}")
-    return float(value)
-
-
-def _output_times(scene, t_eval) -> np.ndarray:
-    if t_eval is None:
-        return scene.output_times
-    try:
-        t = np.asarray(t_eval, dtype=float)
-    except (TypeError, ValueError):
-        raise SceneError(f"t_eval: must be a sequence of times, got {t_eval!r}") from None
-    if t.ndim != 1 or t.size == 0:
-        raise SceneError(f"t_eval: must be a non-empty 1-D sequence of finite times, got shape {t.shape}")
-    if not np.all(np.isfinite(t)):
-        bad = t[~np.isfinite(t)]
-        raise SceneError(f"t_eval: times must be finite numbers, got {float(bad[0])!r} at index "
-                         f"{int(np.flatnonzero(~np.isfinite(t))[0])}")
-    if np.any(np.diff(t) <= 0) or t[0] < 0 or t[-1] > scene.t_end:
-        raise SceneError(f"t_eval: times must increase within [0, t_end = {scene.t_end}]")
-    return t
-
-
-def _progress_callback(progress):
-    """``progress`` as given to :func:`solve`: a callable of one :class:`Progress`, True (a bar) or None."""
-    if progress is None or progress is False:
-        return None
-    if progress is True:
-        return progress
-    if not callable(progress):
-        raise ValueError(f"progress: must be True (a tqdm bar), None, or a callable progress(p) of one "
-                         f"argument (a polyseg_mol.Progress), got {progress!r}")
-    try:
-        inspect.signature(progress).bind(0.0)
-    except TypeError:
-        raise ValueError(f"progress: is called with one argument, progress(p) (a polyseg_mol.Progress: the time "
-                         f"reached, a float, with p.dt, p.t_end, p.steps); {progress!r} cannot take it "
-                         f"alone") from None
-    except ValueError:  # no signature to inspect (some builtins): trusted
-        pass
-    return progress
-
-
-def _reports(progress, integrator, t_end):
-    """The integrators' ``report(t, dt)`` that hands ``progress`` one :class:`Progress` per report.
-
-    The steps so far are the integration loop's count (``integrator.run``, set before the first report).
-    """
-    def report(t, dt):
-        progress(Progress(t, dt, t_end, None if dt != dt else integrator.run.stats["steps"]))
-    return report
-
-
-def solve(scene, method: str = "tvd", t_eval=None, rtol=None, atol=None, *,
-          steady_tol=None, progress=None, **options) -> Result:
+def solve(scene, method: str | None = None, t_eval=None, rtol=None, atol=None, *,
+          steady_tol=None, progress=None, estimate_error=False, error=None, space=False, **options) -> Result:
     """Solve a scene's segregation problem.
 
     Parameters
     ----------
     scene : Scene
         The problem.
-    method : str
-        Integrator name (see ``polyseg methods``); ``"tvd"`` is the paper's
-        explicit scheme.
+    method : str, optional
+        Integrator name (see ``polyseg methods``); by default ``"tvd"``, the
+        paper's explicit scheme, or with ``error`` the cheapest predicted
+        method.  ``"auto"`` chooses one from the scene and falls
+        back to the next candidate when a method raises
+        :class:`~polyseg_mol.SolverError`; ``Result.choice`` records the
+        chain (docs/choosing-a-method.md says how the choice is made).
     t_eval : array_like, optional
         Output times in [0, scene.t_end], increasing, 1-D; default the
         scene's.  The run ends at the last of them (at ``scene.t_end`` when
@@ -119,6 +56,21 @@ def solve(scene, method: str = "tvd", t_eval=None, rtol=None, atol=None, *,
         ``p.t_end`` and ``p.steps`` (steps so far; None where ``dt`` is
         nan).  Always one argument: ``progress=times.append`` collects the
         times, and ``lambda p, i=i: ...`` keeps its ``i``.
+    estimate_error : bool or {"time", "space"}
+        Estimate the run's error (``Result.error_estimate``): True for its
+        time and space parts, a name for one of them.  The estimate makes
+        extra runs, whose cost ``Result.error_estimate`` gives (see
+        :func:`~polyseg_mol.estimate_error`).
+    error : float, optional
+        The error wanted (max over the outputs of ``|phi|``'s time error):
+        the method (unless one is named) and its tolerance (``rtol`` or
+        ``cfl``, which must not be given) are chosen for the least
+        predicted cost, the run's error is estimated, and the settings are
+        tightened once if the estimate missed.
+        ``Result.choice`` records the choice and every attempt.
+    space : bool
+        With ``error``: choose the grid's ``nz`` as well, so that the time
+        and space errors together meet it.
     **options
         Method options (e.g. ``cfl`` for TVD); ``polyseg methods`` and
         docs/integrators.md list them.
@@ -134,12 +86,42 @@ def solve(scene, method: str = "tvd", t_eval=None, rtol=None, atol=None, *,
     SolverError
         The integrator could not reach the end time.
     """
-    result = _solve(scene, method, t_eval, rtol, atol, steady_tol, progress, options)
+    parts = _estimate_parts(estimate_error)
+    if error is None and method is None:
+        method = "tvd"
+    if error is not None or space or method == "auto":
+        from . import accuracy
+
+        if error is not None:
+            result = accuracy.solve_to_error(scene, check_positive("error", error), space=space, method=method,
+                                             t_eval=t_eval, steady_tol=steady_tol, progress=progress,
+                                             rtol=rtol, atol=atol, options=options)
+        elif space:
+            raise ValueError("space: chooses the grid for a requested error; give error= with it")
+        else:
+            result = accuracy.solve_auto(scene, t_eval, rtol, atol, steady_tol, progress, options)
+    else:
+        result = run(scene, method, t_eval, rtol, atol, steady_tol, progress, options)
+    if parts and result.error_estimate is None:
+        from . import accuracy
+
+        result = accuracy.estimate_error(result, parts=parts)
     if steady_tol is not None and result.t_steady is None:
         _not_reached("solve", result.options["steady_tol"], *_closest(result),
                      "Result.t_steady is None (a criterion that levels off above steady_tol is this method's "
                      "error floor at these settings: loosen steady_tol or tighten the method's accuracy)")
     return result
+
+
+def _estimate_parts(estimate_error) -> tuple:
+    """The parts ``estimate_error`` asks for."""
+    if estimate_error is True:
+        return ("time", "space")
+    if estimate_error is False or estimate_error is None:
+        return ()
+    if estimate_error in ("time", "space"):
+        return (estimate_error,)
+    raise ValueError(f"estimate_error: True, False, 'time' or 'space', got {estimate_error!r}")
 
 
 def _closest(result):
@@ -152,39 +134,6 @@ def _closest(result):
     values = result.steady_criterion
     k = int(np.argmin(values))
     return t_end, float(values[k]), float(result.t[k]), "at the outputs"
-
-
-def _solve(scene, method, t_eval, rtol, atol, steady_tol, progress, options) -> Result:
-    """:func:`solve` without its warning that the steady state was not reached."""
-    scene = _check_scene(scene)
-    cls = get_integrator(method)
-    t_eval = _output_times(scene, t_eval)
-    for name, value in (("rtol", rtol), ("atol", atol)):
-        if value is not None:
-            if not cls.adaptive:
-                raise ValueError(f"rtol/atol: method {method!r} is explicit and has no tolerances; "
-                                 "control its accuracy with cfl")
-            options[name] = value
-    if steady_tol is not None:
-        steady_tol = _check_positive("steady_tol", steady_tol)
-        if scene.manufactured is not None:
-            raise ValueError("steady_tol: a manufactured scene is driven by its source and has no steady state")
-    progress = _progress_callback(progress)
-    given = {**options, **({} if steady_tol is None else {"steady_tol": steady_tol})}  # Result.options
-    model, phi0 = model_and_initial_state(scene)
-    integrator = cls(model, **options)
-    t_end = scene.t_end if steady_tol is not None else float(t_eval[-1])
-    with contextlib.ExitStack() as stack:
-        if progress is True:
-            progress = stack.enter_context(TimeBar(t_end))
-        report = None if progress is None else _reports(progress, integrator, t_end)
-        raw = integrator.integrate(phi0, t_eval, t_end, steady_tol=steady_tol, progress=report)
-    phi = raw.y.reshape(len(raw.t), model.nz, model.ns)
-    stats = {k: (None if v is None else float(v) if k.endswith("time") or k == "min_phi" else int(v))
-             for k, v in raw.stats.items()}
-    return Result(scene=scene, model=model, method=method, t=raw.t, phi=phi,
-                  stats=stats, t_steady=raw.t_steady, backend=raw.backend,
-                  compile_times=dict(raw.compile_times), closest_steady=raw.closest_steady, options=given)
 
 
 def segregation_time(scene_or_result, tol: float = 0.01, *, method: str = "tvd", **options) -> float:
@@ -210,7 +159,7 @@ def segregation_time(scene_or_result, tol: float = 0.01, *, method: str = "tvd",
         :class:`SteadyStateNotReached` warning then gives the smallest value
         the criterion took and when.
     """
-    tol = _check_positive("tol", tol)
+    tol = check_positive("tol", tol)
     if isinstance(scene_or_result, Result):
         from .model._diagnostics import crossing_time
 
@@ -222,8 +171,8 @@ def segregation_time(scene_or_result, tol: float = 0.01, *, method: str = "tvd",
             _not_reached("segregation_time", tol, float(r.t[-1]), float(values[k]), float(r.t[k]),
                          "at the outputs", "returning nan")
         return t
-    scene = _check_scene(scene_or_result)
-    result = _solve(scene, method, [0.0], options.pop("rtol", None), options.pop("atol", None), tol,
+    scene = check_scene(scene_or_result)
+    result = run(scene, method, [0.0], options.pop("rtol", None), options.pop("atol", None), tol,
                     options.pop("progress", None), options)
     if result.t_steady is None:
         _not_reached("segregation_time", tol, *_closest(result), "returning nan")

@@ -234,7 +234,7 @@ def integrate(stepper, phi0, t_eval, t_end, *, steady_tol=None, progress=None) -
     with errors.counting():
         raw = _integrate(stepper, phi0, t_eval, t_end, steady_tol, progress, errors)
     summary = errors.summary()
-    if summary:  # stacklevel: here, Integrator.integrate, polyseg_mol._solve's _solve and solve, then the caller
+    if summary:  # stacklevel: here, Integrator.integrate, polyseg_mol._run's run and solve, then the caller
         warnings.warn(f"method {stepper.name!r}: {summary} inside the run, counted instead of shown one by one; "
                       "the run finished and its state stayed finite", RuntimeWarning, stacklevel=5)
     return raw
