@@ -22,14 +22,14 @@ __version__ = "0.1.0"
 
 logging.getLogger(__name__).addHandler(logging.NullHandler())
 
-__all__ = ["LIMITERS", "METHODS", "Attempt", "Choice", "ErrorEstimate", "EstimatePart", "Grid", "Layer", "Model",
-           "Progress", "Result", "Scene", "SceneError", "SizeClasses", "SolverError", "SteadyStateNotReached",
+__all__ = ["LIMITERS", "METHODS", "Attempt", "ErrorEstimate", "EstimatePart", "Grid", "Layer", "MethodChoice",
+           "Model", "Progress", "Result", "Scene", "SceneError", "SizeClasses", "SolverError", "SteadyStateNotReached",
            "accuracy", "builtin_scenes", "cache", "estimate_error", "exact", "load", "reductions",
            "segregation_time", "solve", "studies", "sweep", "convergence", "work_precision", "stability"]
 
 __getattr__, __dir__ = lazy(__name__, {
     "Result": "._result", "load": "._result",
-    "Attempt": "._records", "Choice": "._records", "ErrorEstimate": "._records", "EstimatePart": "._records",
+    "Attempt": "._records", "ErrorEstimate": "._records", "EstimatePart": "._records", "MethodChoice": "._records",
     "estimate_error": ".accuracy",
     "SteadyStateNotReached": "._solve", "segregation_time": "._solve", "solve": "._solve",
     "SceneError": ".errors", "SolverError": ".errors",
@@ -43,7 +43,7 @@ __getattr__, __dir__ = lazy(__name__, {
 
 if TYPE_CHECKING:
     from . import accuracy, cache, exact, reductions, studies
-    from ._records import Attempt, Choice, ErrorEstimate, EstimatePart
+    from ._records import Attempt, ErrorEstimate, EstimatePart, MethodChoice
     from ._result import Result, load
     from ._solve import SteadyStateNotReached, segregation_time, solve
     from .accuracy import estimate_error

@@ -154,7 +154,7 @@ class Attempt:
 
 
 @dataclass(frozen=True)
-class Choice:
+class MethodChoice:
     """How ``method="auto"`` or ``solve(..., error=...)`` chose the run a Result holds.
 
     Attributes
@@ -192,7 +192,7 @@ class Choice:
         return {**asdict(self), "attempts": [a.to_dict() for a in self.attempts]}
 
     @classmethod
-    def from_dict(cls, data: dict) -> Choice:
+    def from_dict(cls, data: dict) -> MethodChoice:
         """The choice :meth:`to_dict` gave."""
         return cls(**data)
 

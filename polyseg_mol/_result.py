@@ -8,7 +8,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from ._records import Choice, ErrorEstimate, plain, same, stored
+from ._records import ErrorEstimate, MethodChoice, plain, same, stored
 from .io._datasets import DatasetParts
 from .io._netcdf import CONVENTIONS, package_version
 from .model._diagnostics import steady_criterion
@@ -57,7 +57,7 @@ class Result:
         The run's estimated time and space errors, where asked for
         (``solve(..., estimate_error=True)``, ``error=``, or
         :func:`~polyseg_mol.estimate_error`).
-    choice : Choice or None
+    choice : MethodChoice or None
         How ``method="auto"`` or ``error=`` chose the run, with every attempt.
 
     Notes
@@ -85,7 +85,7 @@ class Result:
     closest_steady: tuple[float, float] | None = None
     options: dict = field(default_factory=dict)
     error_estimate: ErrorEstimate | None = None
-    choice: Choice | None = None
+    choice: MethodChoice | None = None
 
     def __eq__(self, other):
         if not isinstance(other, Result):
@@ -350,7 +350,7 @@ class Result:
                    closest_steady=None if closest is None else tuple(float(v) for v in np.ravel(closest)),
                    options=json.loads(str(attrs.get("options", "{}"))),
                    error_estimate=_from_json(ErrorEstimate, attrs.get("error_estimate")),
-                   choice=_from_json(Choice, attrs.get("choice")))
+                   choice=_from_json(MethodChoice, attrs.get("choice")))
 
 
 def load(path) -> Result:
