@@ -93,7 +93,8 @@ def explicit_steps(model, phi0, t_end: float, cfl: float) -> float:
     (``max|v|/dz + 2D/dz^2``) and that of a separated mixture, over ``cfl``;
     0 where both rates vanish, inf where one is not finite.
     """
-    _, rate = model.tendency_and_rate(np.asarray(phi0, dtype=float).reshape(model.nz, model.ns), np, t=0.0)
+    phi = np.asarray(phi0, dtype=float).reshape(model.nz, model.ns)
+    _, rate = model.tendency_and_rate(phi, np, terms=model.terms)  # the terms' rate; a forcing adds none
     worst = max(float(rate), float(model.separated_rate()))
     if not math.isfinite(worst):
         return math.inf
@@ -216,7 +217,8 @@ def solve_auto(scene, t_eval=None, rtol=None, atol=None, steady_tol=None, progre
     SceneError, ValueError
         Bad input, before any run.
     SolverError
-        Every candidate failed; the message lists the chain and each failure.
+        Every candidate failed; the message lists the chain and each failure,
+        and its ``attempts`` attribute holds them as :class:`~polyseg_mol.Attempt` records.
     """
     scene = check_scene(scene)
     options = dict(options or {})
@@ -293,6 +295,8 @@ def _all_failed(chain, attempts) -> SolverError:
     lines = "; ".join(f"{i}. {a.method} ({a.status}): {a.message}" for i, a in enumerate(attempts, 1))
     names = " -> ".join(c.method for c in chain)
     stats = {"attempts": len(attempts), "wall_time": sum(a.wall_time or 0.0 for a in attempts)}
-    return SolverError("auto", 0.0, stats, f"every method of the chain {names} failed: {lines}",
-                       "see each failure's own suggestion; a coarser grid, diffusion (D > 0) or a smoother limiter "
-                       "ease every method")
+    error = SolverError("auto", 0.0, stats, f"every method of the chain {names} failed: {lines}",
+                        "see each failure's own suggestion; a coarser grid, diffusion (D > 0) or a smoother "
+                        "limiter ease every method")
+    error.attempts = tuple(attempts)
+    return error
