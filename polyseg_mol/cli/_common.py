@@ -17,16 +17,20 @@ from ..io._files import check_writable
 from ..io._formats import format_for
 from ..problem._scene import Scene, builtin_scenes
 
-__all__ = ["add_scene_arguments", "check_writable", "figure_file", "load_scene", "output_file", "parse_overrides",
-           "parse_value", "scene_from"]
+__all__ = ["accuracy_settings", "add_scene_arguments", "check_writable", "figure_file", "load_scene",
+           "output_file", "parse_overrides", "parse_value", "scene_from"]
 
 
-def add_scene_arguments(parser, *, one_method: bool = True) -> None:
+def add_scene_arguments(parser, *, one_method: bool = True, accuracy: bool = False) -> None:
     """The scene, method, ``--set`` and tolerance options that ``run`` and the study commands share.
 
     ``one_method=False`` (``compare``, which names its methods and varies
     their tolerances itself) leaves out ``--method``, ``--rtol``, ``--atol``,
     ``--cfl`` and ``--backend``: a command offers only options it uses.
+    ``accuracy=True`` (``run``) adds ``--error``, ``--space`` and
+    ``--estimate-error`` (:func:`accuracy_settings` checks them), and
+    ``--method`` takes ``auto`` and has no fixed default: ``tvd`` for a
+    plain run, the cheapest predicted method with ``--error``.
     """
     parser.add_argument("scene", metavar="SCENE", help="built-in scene name or path to a .toml scene file")
     parser.add_argument("--set", dest="overrides", metavar="KEY=VALUE", action="append", default=[],
@@ -34,6 +38,8 @@ def add_scene_arguments(parser, *, one_method: bool = True) -> None:
                              "e.g. physics.C=0.5, sizes.values=[0.4,1.0], numerics.limiter=minmod")
     if one_method:
         _add_method_arguments(parser)
+    if accuracy:
+        _add_accuracy_arguments(parser)
     parser.add_argument("--quiet", "-q", action="store_true", help="print nothing but errors")
 
 
@@ -45,6 +51,49 @@ def _add_method_arguments(parser) -> None:
     parser.add_argument("--cfl", type=float, help="CFL fraction of the stable step (explicit TVD methods)")
     parser.add_argument("--backend", choices=_integrators.BACKENDS,
                         help="array library of the RHS for cvode, cvode-gmres and scipy-*; default auto")
+
+
+def _add_accuracy_arguments(parser) -> None:
+    """``--error E [--space]`` and ``--estimate-error``; ``--method`` takes ``auto``."""
+    parser.set_defaults(method=None)
+    for action in parser._actions:
+        if action.dest == "method":
+            action.help = ("integrator (see 'polyseg methods'), or auto: chosen from the scene, falling back to "
+                           "the next candidate when one fails; default tvd, with --error the cheapest predicted")
+    parser.add_argument("--error", type=float, metavar="E",
+                        help="the error wanted (max over the outputs of |phi|'s time error): method (unless "
+                             "--method names one) and tolerance chosen for the least predicted cost, checked by "
+                             "an estimate and tightened once if it missed")
+    parser.add_argument("--space", action="store_true",
+                        help="with --error: choose the grid's nz too, so that time and space errors together meet it")
+    parser.add_argument("--estimate-error", action="store_true",
+                        help="estimate the run's time and space errors (extra runs; their cost is printed)")
+
+
+def accuracy_settings(args) -> dict:
+    """The keywords of :func:`~polyseg_mol.solve` that ``run``'s accuracy options give, checked before any work.
+
+    Raises
+    ------
+    ValueError
+        ``--error`` not a positive finite number; ``--space`` without
+        ``--error``; ``--rtol`` or ``--cfl`` with ``--error`` (which
+        chooses the tolerance); an unknown ``--method``.
+    """
+    import math
+
+    if args.method not in (None, "auto"):
+        _integrators.get_integrator(args.method)
+    if args.error is None:
+        if args.space:
+            raise ValueError("--space: chooses the grid for a requested error; give --error with it")
+        return {"estimate_error": bool(args.estimate_error)}
+    if not (math.isfinite(args.error) and args.error > 0):
+        raise ValueError(f"--error: must be a positive finite number, got {args.error!r}")
+    for name in ("rtol", "cfl"):
+        if getattr(args, name) is not None:
+            raise ValueError(f"--{name}: --error chooses the method's tolerance; give one or the other")
+    return {"error": args.error, "space": bool(args.space), "estimate_error": bool(args.estimate_error)}
 
 
 def parse_value(text: str):

@@ -18,7 +18,7 @@ from ..errors import SceneError, SolverError
 from ..io._progress import TimeBar
 from ..problem._scene import Scene, builtin_scenes
 from . import _studies
-from ._common import add_scene_arguments, figure_file, output_file, scene_from
+from ._common import accuracy_settings, add_scene_arguments, figure_file, output_file, scene_from
 from ._signals import Terminated, interruptible, on_sigterm, terminate
 
 PROG = "polyseg"
@@ -57,7 +57,7 @@ def _build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="solve a scene and print a summary",
                          description="Solve a scene and print a summary of the result.")
-    add_scene_arguments(run)
+    add_scene_arguments(run, accuracy=True)
     run.add_argument("--out", metavar="FILE.nc", help="write the result to this netCDF file")
     run.add_argument("--plot", metavar="FIG.png", help="also draw the Fig. 2 style figure to this file")
     cache = run.add_mutually_exclusive_group()
@@ -136,9 +136,17 @@ def _summary(result) -> str:
     return "\n".join(lines)
 
 
+def _estimate_cost(stats) -> str:
+    """The error estimate's cost line: its extra runs' seconds, and each part's over the run's own."""
+    parts = [f"{name} part {stats[key]:.3g}x the run" for name, key in
+             (("time", "estimate_time_cost"), ("space", "estimate_space_cost")) if stats.get(key) is not None]
+    return (f"estimate cost    {stats['estimate_wall_time']:.3g} s of extra runs"
+            + (f" ({', '.join(parts)})" if parts else ""))
+
+
 def _cmd_run(args) -> int:
     scene = scene_from(args)
-    _integrators.get_integrator(args.method)
+    accuracy = accuracy_settings(args)
     options = {k: v for k, v in (("cfl", args.cfl), ("backend", args.backend)) if v is not None}
     if args.no_cache or args.cache_dir:
         from .. import cache
@@ -155,7 +163,7 @@ def _cmd_run(args) -> int:
     with TimeBar(scene.t_end, enabled=not args.quiet, terminal_only=True) as bar:
         # no callback when nothing is drawn: a compiled program with one is neither faster nor cached
         result = interruptible(lambda: solve(scene, method=args.method, rtol=args.rtol, atol=args.atol,
-                                              progress=bar if bar.active else None, **options))
+                                              progress=bar if bar.active else None, **accuracy, **options))
 
     written = []
     try:
@@ -171,6 +179,11 @@ def _cmd_run(args) -> int:
         raise
     if not args.quiet:
         print(_summary(result))
+        for record in (result.choice, result.error_estimate):
+            if record is not None:
+                print(record)
+        if result.stats.get("estimate_wall_time") is not None:
+            print(_estimate_cost(result.stats))
         for p in written:
             print(f"wrote            {p}")
     return EXIT_OK
