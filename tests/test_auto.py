@@ -1,5 +1,6 @@
 """``method="auto"``: the candidates ranked from the scene, the fall-back chain and its record."""
 
+import dataclasses
 import math
 
 import pytest
@@ -106,3 +107,21 @@ def test_bad_options_refused_before_any_run(options, match):
 def test_tolerances_refused_where_no_candidate_takes_them():
     with pytest.raises(ValueError, match="no adaptive method"):
         solve_auto(TINY, None, 1e-6, None, None, None, {}, chain=[Candidate("tvd", {}, "only")])
+
+
+def test_the_choice_and_estimate_rows_keep_the_repr_short():
+    """A long chain and both estimate parts add one short row each; the repr stays under 1,000 characters."""
+    result = pm.solve(TINY, method="auto")
+    attempts = tuple(pm.Attempt(m, {"max_steps": 2}, "solver_error", "x" * 500, 1.0) for m in METHODS)
+    long_chain = dataclasses.replace(result.choice, attempts=attempts + result.choice.attempts)
+    estimate = pm.ErrorEstimate("max", time=pm.EstimatePart(1.5e-4, "half the cfl"),
+                                space=pm.EstimatePart(None, "nz/2", note="orders disagree"))
+    shown = dataclasses.replace(result, choice=long_chain, error_estimate=estimate,
+                                options={f"option_{k}": list(range(50)) for k in range(20)},
+                                scene=result.scene.replace(name="a-long-name-" * 30))
+    text = repr(shown)
+    assert len(text) < 1000
+    assert f"  choice: auto: {EXPLICIT} (attempts: tvd solver_error" in text
+    assert "  error: time 0.00015, space no estimate (max norm)" in text
+    assert shown._repr_html_().count("<tr>") == len(shown._summary())
+    assert "choice: auto: " + EXPLICIT + " (attempts: " + EXPLICIT + " ok)" in repr(result)

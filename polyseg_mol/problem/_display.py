@@ -13,6 +13,8 @@ import html
 
 #: Longest a name or a row's text may be before it is cut with an ellipsis.
 MAX_TEXT = 120
+#: Longest the error-estimate and choice rows may be: with them a result's ``repr`` stays under 1,000 characters.
+MAX_RECORD_TEXT = 80
 
 
 def shorten(text: str, limit: int = MAX_TEXT) -> str:
@@ -87,4 +89,24 @@ def result_rows(result) -> list[tuple[str, str]]:
     rows.append(("stats", ", ".join(counts) or "none"))
     if result.options:
         rows.append(("options", ", ".join(f"{k}={v!r}" for k, v in result.options.items())))
+    if getattr(result, "error_estimate", None) is not None:
+        rows.append(("error", shorten(estimate_text(result.error_estimate), MAX_RECORD_TEXT)))
+    if getattr(result, "choice", None) is not None:
+        rows.append(("choice", shorten(choice_text(result.choice), MAX_RECORD_TEXT)))
     return rows
+
+
+def estimate_text(estimate) -> str:
+    """An :class:`~polyseg_mol.ErrorEstimate` in a few words: each part's number (or that it has none)
+    and the norm; ``str`` of the estimate says how each was obtained."""
+    parts = [f"{name} {'no estimate' if part.value is None else number(part.value)}"
+             for name, part in (("time", estimate.time), ("space", estimate.space)) if part is not None]
+    return f"{', '.join(parts) or 'no parts'} ({estimate.norm} norm)"
+
+
+def choice_text(choice) -> str:
+    """A :class:`~polyseg_mol.MethodChoice` in a few words: the request, the method chosen and each
+    attempt's method and status; ``str`` of the choice gives the reasons and messages."""
+    target = "" if choice.target is None else f" {number(choice.target)}"
+    tried = ", ".join(f"{a.method} {a.status}" for a in choice.attempts)
+    return f"{choice.request}{target}: {choice.method}" + (f" (attempts: {tried})" if tried else "")
