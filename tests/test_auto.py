@@ -90,8 +90,8 @@ def test_solve_auto_routes_tolerances_to_adaptive_methods_only():
 
 
 def test_solve_method_auto_end_to_end_and_its_file(tmp_path):
-    result = pm.solve(TINY, method="auto", rtol=1e-6)
-    assert result.method == EXPLICIT == result.choice.method and "rtol" not in result.options
+    result = pm.solve(TINY, method="auto", cfl=0.3)
+    assert result.method == EXPLICIT == result.choice.method and result.options == {"cfl": 0.3}
     assert len(result.choice.attempts) == 1 and result.choice.attempts[0].status == "ok"
     loaded = pm.load(result.save(tmp_path / "auto.nc"))
     assert loaded.choice == result.choice and loaded.method == EXPLICIT
@@ -125,3 +125,24 @@ def test_the_choice_and_estimate_rows_keep_the_repr_short():
     assert "  error: time 0.00015, space no estimate (max norm)" in text
     assert shown._repr_html_().count("<tr>") == len(shown._summary())
     assert "choice: auto: " + EXPLICIT + " (attempts: " + EXPLICIT + " ok)" in repr(result)
+
+
+def test_a_value_only_some_methods_take_leaves_the_others_out():
+    chain = [Candidate("tvd", {}, "numpy or numba only"), Candidate("scipy-bdf", {}, "takes jax")]
+    result = solve_auto(TINY, None, None, None, None, None, {"backend": "numpy"}, chain=chain)
+    assert result.method == "tvd" and result.options == {"backend": "numpy"}  # both take numpy
+    with pytest.raises(ValueError, match="option 'backend'"):  # neither takes it
+        solve_auto(TINY, None, None, None, None, None, {"backend": "cuda"}, chain=chain)
+
+
+@pytest.mark.slow  # the scipy-bdf run on jax compiles its RHS (seconds)
+def test_a_value_only_some_methods_take_is_a_refusal_of_those():
+    chain = [Candidate("tvd", {}, "numpy or numba only"), Candidate("scipy-bdf", {}, "takes jax")]
+    result = solve_auto(TINY, None, None, None, None, None, {"backend": "jax"}, chain=chain)
+    assert [(a.method, a.status) for a in result.choice.attempts] == [("tvd", "refused"), ("scipy-bdf", "ok")]
+    assert "'backend'" in result.choice.attempts[0].message and result.choice.attempts[0].wall_time == 0.0
+
+
+def test_tolerances_put_the_adaptive_candidates_first():
+    plain, tolerant = methods(candidates(TINY)), methods(candidates(TINY, rtol=1e-6))
+    assert plain[0] == EXPLICIT and tolerant == [*plain[1:], EXPLICIT]

@@ -44,13 +44,13 @@ def test_bad_accuracy_options_exit_2_and_write_nothing(capsys, tmp_path, args, f
 
 def test_method_auto_prints_the_choice_and_the_file_keeps_it(capsys, tmp_path):
     out = tmp_path / "auto.nc"
-    assert main(["run", *TINY, "--method", "auto", "--rtol", "1e-6", "--out", str(out)]) == 0
+    assert main(["run", *TINY, "--method", "auto", "--cfl", "0.3", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     loaded = pm.load(out)
     choice = loaded.choice
     assert choice is not None and choice.request == "auto" and choice.method == loaded.method
     assert str(choice) in printed and "attempt 1: " in printed
-    assert f"method           {loaded.method}" in printed
+    assert f"method           {loaded.method}" in printed and loaded.options == {"cfl": 0.3}
 
 
 def _fake_estimate(result, parts=("time", "space"), **_):

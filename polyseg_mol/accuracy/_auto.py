@@ -106,7 +106,7 @@ def _option(options, name, default):
     return default if value is None else value
 
 
-def candidates(scene, t_eval=None, *, steady_tol=None, options=None) -> list[Candidate]:
+def candidates(scene, t_eval=None, *, steady_tol=None, options=None, rtol=None, atol=None) -> list[Candidate]:
     """The methods suited to ``scene``, best first, each with its options and why.
 
     Parameters
@@ -120,6 +120,9 @@ def candidates(scene, t_eval=None, *, steady_tol=None, options=None) -> list[Can
     options : dict, optional
         The user's method options; ``cfl`` and ``max_steps`` change the
         explicit schemes' predicted steps and whether they fit.
+    rtol, atol : float, optional
+        Given, the adaptive candidates come first, in their order: the
+        tolerances ask for an adaptive method's error control.
 
     Returns
     -------
@@ -168,7 +171,10 @@ def candidates(scene, t_eval=None, *, steady_tol=None, options=None) -> list[Can
     if first < steps <= limit:
         chain.append(Candidate(EXPLICIT, {}, f"{cost}: within max_steps = {limit}, a last resort bound by "
                                              "stability"))
-    return [c for c in chain if _serves(c, model)]
+    chain = [c for c in chain if _serves(c, model)]
+    if rtol is not None or atol is not None:
+        chain.sort(key=lambda c: not get_integrator(c.method).adaptive)  # stable: the order kept within each
+    return chain
 
 
 def _serves(candidate: Candidate, model) -> bool:
@@ -195,11 +201,14 @@ def solve_auto(scene, t_eval=None, rtol=None, atol=None, steady_tol=None, progre
     scene, t_eval, steady_tol, progress
         As for :func:`~polyseg_mol.solve`.
     rtol, atol : float, optional
-        Given only to the adaptive candidates; the explicit ones keep their ``cfl``.
+        Given only to the adaptive candidates, which then come first
+        (:func:`candidates`); the explicit ones keep their ``cfl``.
     options : dict, optional
         Method options; each candidate gets those its method declares
-        (over the candidate's own), and an option no candidate declares is
-        refused.
+        (over the candidate's own).  An option no candidate declares, or a
+        value every candidate that declares it refuses, is an error; a
+        value only some refuse leaves those out (``backend="jax"``: the
+        explicit schemes).
     chain : sequence of Candidate, optional
         The candidates to try instead of :func:`candidates`' ranking.
 
@@ -229,13 +238,18 @@ def solve_auto(scene, t_eval=None, rtol=None, atol=None, steady_tol=None, progre
             raise ValueError("steady_tol: a manufactured scene is driven by its source and has no steady state")
     progress = _progress_callback(progress)
     tolerances = {k: check_positive(k, v) for k, v in (("rtol", rtol), ("atol", atol)) if v is not None}
-    chain = candidates(scene, t_eval, steady_tol=steady_tol, options=options) if chain is None else list(chain)
+    if chain is None:
+        chain = candidates(scene, t_eval, steady_tol=steady_tol, options=options, **tolerances)
+    chain = list(chain)
     if not chain:
         raise ValueError("chain: needs at least one Candidate")
-    settings = [_settings(c, options, tolerances) for c in chain]
     _check_routed(chain, options, tolerances)
+    settings = _settings(chain, options, tolerances)
     attempts = []
-    for candidate, (opts, tols) in zip(chain, settings, strict=True):
+    for candidate, (opts, tols, refusal) in zip(chain, settings, strict=True):
+        if refusal is not None:  # the candidate's method refuses a value another method takes
+            attempts.append(Attempt(candidate.method, {**opts, **tols}, "refused", refusal, 0.0))
+            continue
         start = time.perf_counter()
         try:
             result = run(scene, candidate.method, t_eval, tols.get("rtol"), tols.get("atol"), steady_tol,
@@ -259,15 +273,35 @@ def solve_auto(scene, t_eval=None, rtol=None, atol=None, steady_tol=None, progre
     raise _all_failed(chain, attempts)
 
 
-def _settings(candidate: Candidate, options: dict, tolerances: dict) -> tuple[dict, dict]:
-    """A candidate's method options (the user's declared ones over its own) and its tolerances."""
-    cls = get_integrator(candidate.method)
-    declared = {o.name: o for o in cls.options}
-    opts = {**candidate.options, **{k: v for k, v in options.items() if k in declared}}
-    for name, value in opts.items():
-        if name in declared:
-            declared[name].validate(value, cls.name)  # a bad value is the user's error, not a refusal
-    return opts, (tolerances if cls.adaptive else {})
+def _settings(chain, options: dict, tolerances: dict) -> list[tuple[dict, dict, str | None]]:
+    """Per candidate: its method options (the user's declared ones over its own), its tolerances (adaptive
+    methods only), and why its method refuses one of the values, or None.
+
+    A value refused by every candidate that declares the option is the user's error (``ValueError``); one
+    that only some refuse leaves those out (their attempt is ``"refused"``), as ``backend="jax"`` leaves
+    out the explicit schemes, which evaluate on numpy or numba only.
+    """
+    out, refused_by = [], {}
+    for candidate in chain:
+        cls = get_integrator(candidate.method)
+        declared = {o.name: o for o in cls.options}
+        opts = {**candidate.options, **{k: v for k, v in options.items() if k in declared}}
+        refusal = None
+        for name, value in opts.items():
+            if name not in declared:
+                continue
+            try:
+                declared[name].validate(value, cls.name)
+            except ValueError as exc:
+                refusal = refusal or str(exc)
+                if name in options:
+                    refused_by.setdefault(name, []).append(exc)
+        out.append((opts, tolerances if cls.adaptive else {}, refusal))
+    for name, errors in refused_by.items():
+        takers = [c for c in chain if name in {o.name for o in get_integrator(c.method).options}]
+        if len(errors) == len(takers):
+            raise errors[0]
+    return out
 
 
 def _check_routed(chain, options: dict, tolerances: dict) -> None:
