@@ -1,0 +1,110 @@
+"""Measure what ``solve(scene, error=...)`` predicts from: each method's global error against its setting,
+its steps and its cost per step and unknown.
+
+Adaptive methods run over a ladder of ``rtol`` (``atol = 1e-3 rtol``, as the work-precision study uses),
+explicit ones over ``cfl``, on one scene; the error is the largest max-norm ``|phi - ref|`` over the outputs
+against ``cvode-sparse`` at rtol 1e-11, atol 1e-14 on the same grid.  Each method's first run in this process
+gives its compile (or first-use) cost.  The output is the Python literal pasted as ``MEASURED`` into
+``polyseg_mol/accuracy/_knowledge.py``::
+
+    python comparisons/accuracy_knowledge.py            # about 3 minutes on 2 cores
+"""
+
+from __future__ import annotations
+
+import argparse
+import pprint
+import subprocess
+import time
+
+import numpy as np
+
+import polyseg_mol as pm
+from polyseg_mol._run import run
+from polyseg_mol.model._model import model_and_initial_state
+from polyseg_mol.model._norms import largest_norm
+
+ADAPTIVE = ("cvode-gmres", "cvode-sparse", "cvode", "scipy-bdf")
+EXPLICIT = ("tvd", "tvd-ssprk2", "tvd-ssprk3")
+RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)
+CFLS = (1.0, 0.5, 0.25)
+SCENE = {"nz": 50, "ns": 20, "limiter": "vanalbada"}
+#: The larger grid (and shorter run) the cost per step and unknown is measured on again, for its growth
+SCALING = {"nz": 200, "ns": 40, "t_end": 1.0, "rtol": 1e-5, "cfl": 1.0}
+
+
+def scene(nz=SCENE["nz"], ns=SCENE["ns"]):
+    return pm.Scene.builtin("paper-fig2").override({"grid.nz": nz, "sizes.ns": ns,
+                                                    "numerics.limiter": SCENE["limiter"]})
+
+
+def scaling() -> dict:
+    """Each method's wall time per step and unknown on the larger grid (one run each, first use apart)."""
+    s = scene(SCALING["nz"], SCALING["ns"]).replace(t_end=SCALING["t_end"])
+    out = {"scene": f"paper-fig2, nz = {s.nz}, ns = {s.n_sizes}, limiter {SCENE['limiter']}, t in [0, {s.t_end:g}]",
+           "unknowns": s.nz * s.n_sizes, "wall_per_step_unknown": {}}
+    for m in (*ADAPTIVE, *EXPLICIT):
+        adaptive = m in ADAPTIVE
+        tol = (SCALING["rtol"], 1e-3 * SCALING["rtol"]) if adaptive else (None, None)
+        args = (s, m, None, *tol, None, None, {} if adaptive else {"cfl": SCALING["cfl"]})
+        run(*args)  # first use: compilation, caches
+        r = run(*args)
+        out["wall_per_step_unknown"][m] = float(f"{r.stats['wall_time'] / r.stats['steps'] / out['unknowns']:.3g}")
+    return out
+
+
+def error(result, reference, weights) -> float:
+    return largest_norm(result.phi - reference.phi, weights, 1.0 / result.scene.nz, "max")
+
+
+def rates(s) -> tuple:
+    """The explicit step rate ``max|v|/dz + 2D/dz^2`` of the initial state and of the separated mixture."""
+    model, phi0 = model_and_initial_state(s)
+    _, rate = model.tendency_and_rate(phi0.reshape(model.nz, model.ns), np)
+    return float(rate), float(model.separated_rate())
+
+
+def measure(method, setting, values, s, reference, weights) -> dict:
+    rows = {setting: [], "error": [], "steps": [], "wall_per_step_unknown": [], "compile": None}
+    unknowns = s.nz * s.n_sizes
+    for value in values:
+        options = {"cfl": value} if setting == "cfl" else {}
+        rtol, atol = (value, 1e-3 * value) if setting == "rtol" else (None, None)
+        start = time.perf_counter()
+        r = run(s, method, None, rtol, atol, None, None, options)
+        end_to_end = time.perf_counter() - start
+        if rows["compile"] is None:  # the first run of the method in this process: its first-use cost
+            rows["compile"] = round(max(end_to_end - r.stats["wall_time"], 0.0), 3)
+        rows[setting].append(value)
+        rows["error"].append(float(f"{error(r, reference, weights):.3g}"))
+        rows["steps"].append(int(r.stats["steps"]))
+        rows["wall_per_step_unknown"].append(float(f"{r.stats['wall_time'] / r.stats['steps'] / unknowns:.3g}"))
+    return rows
+
+
+def main():
+    argparse.ArgumentParser(description=__doc__.split("\n\n")[0]).parse_args()
+    s = scene()
+    from polyseg_mol.model._mixture import size_classes
+
+    weights = size_classes(s).w
+    reference = run(s, "cvode-sparse", None, 1e-11, 1e-14, None, None, {})
+    rate0, separated = rates(s)
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    measured = {"command": "python comparisons/accuracy_knowledge.py", "commit": commit,
+                "scene": f"paper-fig2, nz = {s.nz}, ns = {s.n_sizes}, limiter {SCENE['limiter']}, "
+                         f"t in [0, {s.t_end:g}]",
+                "unknowns": s.nz * s.n_sizes, "t_end": float(s.t_end),
+                "rate": float(f"{rate0:.4g}"), "separated_rate": float(f"{separated:.4g}"),
+                "adaptive": {}, "explicit": {}}
+    for m in ADAPTIVE:
+        measured["adaptive"][m] = measure(m, "rtol", RTOLS, s, reference, weights)
+    for m in EXPLICIT:
+        measured["explicit"][m] = measure(m, "cfl", CFLS, s, reference, weights)
+    measured["scaling"] = scaling()
+    print("MEASURED = ", end="")
+    pprint.pprint(measured, width=118, sort_dicts=False)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,259 @@
+"""What the package measured of each method, and the predictions ``solve(scene, error=...)`` makes from it.
+
+:data:`MEASURED` is the output of ``comparisons/accuracy_knowledge.py``
+(the command and commit are in it): on one scene, for each adaptive
+method over a ladder of ``rtol`` (``atol = 1e-3 rtol``) and each explicit
+scheme over ``cfl``, the global error (largest max-norm ``|phi|`` error
+over the outputs against a tight same-grid reference), the steps, and the
+wall time per step and unknown.  The global error per unit ``rtol`` is not
+1 and not constant (it grows as ``rtol`` falls), so the ``rtol`` for an
+error is read off the measured error curve, not set equal to it.
+
+The predictions transfer the measurements to another scene under stated
+assumptions, which the run's error estimate then checks:
+
+- an adaptive method's error at a given ``rtol`` and its step count do not
+  depend much on the scene (an implicit step follows the solution; the
+  steps of ``cvode-gmres`` barely change with the grid), and its cost per
+  step is an overhead plus a part proportional to the unknowns ``nz * ns``,
+  from the cost per step measured on two grids;
+- an explicit scheme's steps are the ones it predicts itself
+  (:func:`~polyseg_mol.accuracy._auto.explicit_steps`), and its error
+  depends on the step ``dt = cfl / rate``: the measured error at the same
+  ``dt``, extrapolated with the scheme's order beyond the measured steps.
+
+Outside the measured range a curve is extended along its end slope.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+#: Pasted from ``python comparisons/accuracy_knowledge.py`` (the command and commit are its first entries).
+MEASURED = {'command': 'python comparisons/accuracy_knowledge.py',
+ 'commit': '675ac24',
+ 'scene': 'paper-fig2, nz = 50, ns = 20, limiter vanalbada, t in [0, 25]',
+ 'unknowns': 1000,
+ 't_end': 25.0,
+ 'rate': 39.18,
+ 'separated_rate': 52.9,
+ 'adaptive': {'cvode-gmres': {'rtol': [0.001, 0.0001, 1e-05, 1e-06, 1e-07, 1e-08, 1e-09],
+                              'error': [0.000465, 6.81e-05, 1.34e-05, 1.85e-06, 6.81e-07, 3.07e-07, 3.03e-08],
+                              'steps': [62, 97, 143, 251, 413, 551, 989],
+                              'wall_per_step_unknown': [2.08e-06,
+                                                        1.37e-06,
+                                                        1.35e-06,
+                                                        1.09e-06,
+                                                        9.07e-07,
+                                                        9.13e-07,
+                                                        1.24e-06],
+                              'compile': 0.001},
+              'cvode-sparse': {'rtol': [0.001, 0.0001, 1e-05, 1e-06, 1e-07, 1e-08, 1e-09],
+                               'error': [0.0011, 0.000211, 6.74e-06, 1.3e-06, 6.85e-07, 2.34e-07, 2.25e-08],
+                               'steps': [104, 144, 164, 213, 325, 518, 1000],
+                               'wall_per_step_unknown': [1.96e-06,
+                                                         2.36e-06,
+                                                         3.36e-06,
+                                                         2.13e-06,
+                                                         3.08e-06,
+                                                         3.6e-06,
+                                                         2.96e-06],
+                               'compile': 0.001},
+              'cvode': {'rtol': [0.001, 0.0001, 1e-05, 1e-06, 1e-07, 1e-08, 1e-09],
+                        'error': [0.00111, 0.000214, 6.75e-06, 1.42e-06, 4.76e-07, 2.07e-07, 3.3e-08],
+                        'steps': [105, 144, 165, 212, 328, 584, 1018],
+                        'wall_per_step_unknown': [3.78e-06,
+                                                  3.19e-06,
+                                                  2.7e-06,
+                                                  3.03e-06,
+                                                  2.23e-06,
+                                                  3.13e-06,
+                                                  2.11e-06],
+                        'compile': 0.001},
+              'scipy-bdf': {'rtol': [0.001, 0.0001, 1e-05, 1e-06, 1e-07, 1e-08, 1e-09],
+                            'error': [0.000827, 0.000112, 1.54e-05, 2.47e-06, 1.1e-06, 2.61e-07, 5.92e-08],
+                            'steps': [52, 75, 110, 167, 275, 488, 936],
+                            'wall_per_step_unknown': [1.49e-05,
+                                                      8.96e-06,
+                                                      6.48e-06,
+                                                      4.55e-06,
+                                                      4.22e-06,
+                                                      2.78e-06,
+                                                      8.72e-06],
+                            'compile': 0.11}},
+ 'explicit': {'tvd': {'cfl': [1.0, 0.5, 0.25],
+                      'error': [0.00469, 0.00234, 0.00117],
+                      'steps': [1175, 2349, 4697],
+                      'wall_per_step_unknown': [8.93e-07, 8.76e-07, 9.68e-07],
+                      'compile': 0.001},
+              'tvd-ssprk2': {'cfl': [1.0, 0.5, 0.25],
+                             'error': [0.00051, 1.03e-05, 2.56e-06],
+                             'steps': [1175, 2349, 4697],
+                             'wall_per_step_unknown': [1.73e-06, 1.16e-06, 1.51e-06],
+                             'compile': 0.001},
+              'tvd-ssprk3': {'cfl': [1.0, 0.5, 0.25],
+                             'error': [1.43e-06, 1.75e-07, 2.23e-08],
+                             'steps': [1175, 2349, 4697],
+                             'wall_per_step_unknown': [1.36e-06, 1.25e-06, 9.57e-07],
+                             'compile': 0.001}},
+ 'scaling': {'scene': 'paper-fig2, nz = 200, ns = 40, limiter vanalbada, t in [0, 1]',
+             'unknowns': 8000,
+             'wall_per_step_unknown': {'cvode-gmres': 4.4e-07,
+                                       'cvode-sparse': 5.55e-06,
+                                       'cvode': 4.52e-06,
+                                       'scipy-bdf': 6.25e-06,
+                                       'tvd': 2.18e-08,
+                                       'tvd-ssprk2': 4.24e-08,
+                                       'tvd-ssprk3': 5.87e-08}}}
+
+#: The largest ``cfl`` an explicit scheme is given (its TVD bound under every limiter).
+MAX_CFL = 1.0
+#: The tightest ``rtol`` chosen; below it the methods' own floating-point noise dominates.
+MIN_RTOL = 1e-11
+#: ``atol`` over ``rtol``, as the work-precision study runs the methods.
+ATOL_RATIO = 1e-3
+
+
+class Prediction(NamedTuple):
+    """A method's predicted setting for a requested error and what it is predicted to cost.
+
+    Attributes
+    ----------
+    method : str
+    setting : str
+        ``"rtol"`` or ``"cfl"``.
+    value : float
+        The setting's value.
+    error : float
+        The predicted global error at that setting.
+    steps : float
+        The predicted steps.
+    cost : float
+        The predicted seconds: the steps times the measured cost per step and
+        unknown times the unknowns, plus the method's first-use cost in a
+        fresh process.
+    """
+
+    method: str
+    setting: str
+    value: float
+    error: float
+    steps: float
+    cost: float
+
+    @property
+    def options(self) -> dict:
+        """The run's accuracy options."""
+        if self.setting == "cfl":
+            return {"cfl": self.value}
+        return {"rtol": self.value, "atol": ATOL_RATIO * self.value}
+
+
+def known(method: str) -> bool:
+    """Whether :data:`MEASURED` has the method."""
+    return method in MEASURED["adaptive"] or method in MEASURED["explicit"]
+
+
+def _loglog(x, xs, ys):
+    """``y(x)`` interpolated in log-log through the points (``xs`` increasing), extended along the end slopes."""
+    lx, ly = np.log(np.asarray(xs, float)), np.log(np.asarray(ys, float))
+    t = math.log(x)
+    if t < lx[0]:
+        slope = (ly[1] - ly[0]) / (lx[1] - lx[0])
+        return float(math.exp(ly[0] + slope * (t - lx[0])))
+    if t > lx[-1]:
+        slope = (ly[-1] - ly[-2]) / (lx[-1] - lx[-2])
+        return float(math.exp(ly[-1] + slope * (t - lx[-1])))
+    return float(math.exp(np.interp(t, lx, ly)))
+
+
+def _increasing(data, key):
+    """``data[key]`` and ``data["error"]``, ``data["steps"]`` in the order of increasing ``key``."""
+    order = np.argsort(data[key])
+    return (np.asarray(data[key], float)[order], np.asarray(data["error"], float)[order],
+            np.asarray(data["steps"], float)[order])
+
+
+def exponent(method: str) -> float:
+    """The method's proportionality exponent: the least-squares slope of log error against log rtol (or log
+    cfl) over its measured points, what :func:`solve_to_error` tightens with after a miss."""
+    table = MEASURED["adaptive"].get(method) or MEASURED["explicit"][method]
+    key = "rtol" if method in MEASURED["adaptive"] else "cfl"
+    x, e, _ = _increasing(table, key)
+    slope = float(np.polyfit(np.log(x), np.log(e), 1)[0])
+    return max(slope, 0.3)  # a flat curve would ask for an absurd tightening
+
+
+def step_cost(method: str, unknowns: int) -> float:
+    """Predicted seconds per step at ``unknowns``: an overhead plus a part proportional to the unknowns,
+    through the measured ladder's median cost per step and that of the larger grid of ``MEASURED["scaling"]``
+    (both parts kept non-negative: a back end that turns faster on the larger grid is not extrapolated to
+    cost nothing)."""
+    table = MEASURED["adaptive"].get(method) or MEASURED["explicit"][method]
+    n1 = MEASURED["unknowns"]
+    c1 = float(np.median(table["wall_per_step_unknown"])) * n1
+    scaling = MEASURED.get("scaling", {})
+    larger = scaling.get("wall_per_step_unknown", {}).get(method)
+    if larger is None:
+        return c1 * unknowns / n1
+    n2 = scaling["unknowns"]
+    slope = max((larger * n2 - c1) / (n2 - n1), 0.0)
+    overhead = max(c1 - slope * n1, 0.0)
+    return overhead + slope * unknowns
+
+
+def predict_adaptive(method: str, error: float, unknowns: int) -> Prediction | None:
+    """The ``rtol`` whose measured error curve gives ``error``, its steps and cost; None where it would need an
+    ``rtol`` below :data:`MIN_RTOL`.
+
+    The curve is made non-decreasing in ``rtol`` (the error at an ``rtol`` taken as the largest measured at
+    or below it), so that a bump in the measurements errs on the accurate side.
+    """
+    table = MEASURED["adaptive"][method]
+    rtol, e, steps = _increasing(table, "rtol")
+    envelope = np.maximum.accumulate(e)
+    keep = np.concatenate([[True], np.diff(envelope) > 0])
+    value = min(_loglog(error, envelope[keep], rtol[keep]), float(rtol[-1]))
+    if value < MIN_RTOL:
+        return None
+    value = float(f"{value:.3g}")
+    n = _loglog(value, rtol, steps)
+    cost = n * step_cost(method, unknowns) + float(table["compile"])
+    return Prediction(method, "rtol", value, _loglog(value, rtol[keep], envelope[keep]), n, cost)
+
+
+def predict_explicit(method: str, error: float, unknowns: int, steps_at_cfl1: float, rate: float,
+                     max_steps: int) -> Prediction | None:
+    """The ``cfl`` (at most :data:`MAX_CFL`) whose step gives ``error``, its steps and cost.
+
+    ``steps_at_cfl1`` is the scheme's own step prediction at ``cfl = 1`` on the scene, ``rate`` the scene's
+    explicit step rate (the larger of the initial and the separated mixture's).  None where the steps would
+    exceed ``max_steps``.
+    """
+    table = MEASURED["explicit"][method]
+    cfl, e, _ = _increasing(table, "cfl")
+    measured_rate = max(MEASURED["rate"], MEASURED["separated_rate"])
+    dt_measured = cfl / measured_rate
+    # the step this scene takes at cfl = 1, in the measured scene's cfl: same dt, same error
+    equivalent = (MAX_CFL / rate) * measured_rate
+    at_max = _loglog(equivalent, cfl, e)
+    if at_max <= error:
+        value = MAX_CFL
+        predicted = at_max
+    else:
+        order = _order(dt_measured, e)
+        value = MAX_CFL * (error / at_max) ** (1.0 / order)
+        predicted = error
+    steps = steps_at_cfl1 / value
+    if steps > max_steps:
+        return None
+    cost = steps * step_cost(method, unknowns) + float(table["compile"])
+    return Prediction(method, "cfl", float(f"{value:.3g}"), predicted, steps, cost)
+
+
+def _order(dt, e) -> float:
+    """The observed order between the two smallest measured steps (at least 1)."""
+    return max(float(math.log(e[1] / e[0]) / math.log(dt[1] / dt[0])), 1.0)
