@@ -144,7 +144,7 @@ def candidates(scene, t_eval=None, *, steady_tol=None, options=None, rtol=None, 
     layered = scene.mixture == "layered"
     switching = scene.limiter not in SMOOTH_LIMITERS
     sharp = no_diffusion or layered
-    fronts = (["no diffusion (D = 0)"] if no_diffusion else []) + (["a layered mixture"] if layered else [])
+    fronts = (["D = 0"] if no_diffusion else []) + (["a layered mixture"] if layered else [])
     where = " and ".join(fronts)
     cost = f"{steps:.3g} predicted explicit steps at cfl {cfl:g}"
 
@@ -158,9 +158,10 @@ def candidates(scene, t_eval=None, *, steady_tol=None, options=None, rtol=None, 
         f"{n} unknowns: matrix-free, the cheapest at a given accuracy on large scenes" if n >= GMRES_FIRST_FROM
         else "diffusion and a smooth limiter: matrix-free, the cheapest at a given accuracy" if gmres_first
         else "matrix-free; slower to converge where the limiter switches branch"))
-    front = f"sharp fronts ({where})" if sharp else f"the {scene.limiter} limiter's branch switches"
+    front = (f" at sharp fronts ({where})" if sharp else f" at the {scene.limiter} limiter's branch switches"
+             if switching else "")
     implicit = [
-        Candidate("cvode-sparse", {}, f"exact sparse Jacobian, the surest Newton matrix at {front}"),
+        Candidate("cvode-sparse", {}, f"exact sparse Jacobian, the surest Newton matrix{front}"),
         Candidate("cvode", {}, "banded difference-quotient Jacobian; serves manufactured scenes"),
         Candidate("scipy-bdf", {}, "scipy's BDF with the Jacobian's sparsity: completed every extreme scene "
                                    "the CVODE methods did"),
