@@ -19,6 +19,9 @@ run at the scene's ``nz`` is estimated (``parts=("space",)``) and ``nz`` scaled
 by the ratio to its share to the power ``1/order`` (the estimate's observed
 order, else its nominal one), rounded up to an even number, at most
 :data:`MAX_NZ`; the run there is chosen as above and both parts estimated.
+Where the estimate at the scene's grid has no number (the grid not yet in the
+asymptotic range), it is made again on a grid twice as fine, up to
+:data:`SPACE_DOUBLINGS` times.
 """
 
 from __future__ import annotations
@@ -41,6 +44,9 @@ SAFETY = 0.5
 TIGHTEN_SAFETY = 0.5
 #: The largest grid ``space=True`` chooses.
 MAX_NZ = 4000
+#: Where the space estimate at the scene's grid has no number (not in the asymptotic range), the grid is
+#: doubled to estimate again, at most this many times.
+SPACE_DOUBLINGS = 2
 #: The share of the request given to the space error with ``space=True``.
 SPACE_SHARE = 0.5
 #: The methods ``-jax`` variants share their measured curves with (the same steps, the loop compiled).
@@ -252,9 +258,10 @@ def _finish(result, error, request, space, why, attempts):
     estimate = result.error_estimate.total if space else final.estimate
     wanted = request if space else error
     if estimate is None or estimate > wanted:
-        said = "gives no number" if estimate is None else f"is {estimate:.3g}"
+        said = ("has no number (the estimate's assumptions fail: see Result.error_estimate)" if estimate is None
+                else f"is {estimate:.3g}, above the request")
         warnings.warn(f"solve(error={request:.3g}{', space=True' if space else ''}): the estimated error of "
-                      f"{final.method} {knowledge_settings(final.options)} {said}, above the request",
+                      f"{final.method} {knowledge_settings(final.options)} {said}",
                       ErrorRequestMissed, stacklevel=4)
     choice = MethodChoice(request="error", method=final.method, options=dict(final.options), reason=why,
                           target=request, space=space, attempts=tuple(attempts))
@@ -274,22 +281,31 @@ def _to_total_error(scene, error, method, t_eval, steady_tol, progress, user):
     if not chosen:
         raise SolverError("error", 0.0, {}, f"no method is predicted to reach a time error of {error - share:.3g}",
                           "ask for a larger error")
-    first = None
     attempts = []
-    for prediction, opts, _reason in chosen:
-        first, attempt, _ = _one(scene, prediction, opts, user, t_eval, steady_tol, progress, ("time",))
-        attempts.append(dataclasses.replace(attempt, message="first run: the space error at the scene's nz"))
-        if first is not None:
+    grid = scene
+    for _ in range(1 + SPACE_DOUBLINGS):
+        first = _first_run(grid, chosen, user, t_eval, steady_tol, progress, attempts)
+        part = estimate_error(first, parts=("space",)).error_estimate.space
+        if part.value is not None or 2 * grid.nz > MAX_NZ:
             break
-    if first is None:
-        raise SolverError("error", 0.0, {}, "every candidate failed at the scene's grid",
-                          "see Result.choice of a plain run")
-    part = estimate_error(first, parts=("space",)).error_estimate.space
-    nz = choose_nz(scene.nz, part.value, part.observed_order or part.order, share)
-    note = (f"; nz {nz} from a space error of {part.value:.3g} at nz {scene.nz} (order "
-            f"{part.observed_order or part.order}), half the request each to time and space")
+        grid = grid.replace(nz=2 * grid.nz)  # not yet in the asymptotic range: a finer grid to estimate on
+    nz = choose_nz(grid.nz, part.value, part.order or part.observed_order, share)
+    note = (f"; nz {nz} from a space error of {part.value:.3g} at nz {grid.nz} (order "
+            f"{part.order or part.observed_order}), half the request each to time and space")
     return _to_time_error(scene.replace(nz=nz), error - share, method, t_eval, steady_tol, progress, user,
                           attempts, note, True, error)
+
+
+def _first_run(scene, chosen, user, t_eval, steady_tol, progress, attempts):
+    """The first candidate's run that succeeds at the scene's grid, for its space estimate."""
+    for prediction, opts, _reason in chosen:
+        first, attempt, _ = _one(scene, prediction, opts, user, t_eval, steady_tol, progress, ("time",))
+        attempts.append(dataclasses.replace(attempt, options={**attempt.options, "nz": scene.nz},
+                                            message=f"the space error at nz {scene.nz}"))
+        if first is not None:
+            return first
+    raise SolverError("error", 0.0, {}, f"every candidate failed at nz = {scene.nz}",
+                      "see the attempts' messages")
 
 
 def choose_nz(nz: int, value, order, target: float) -> int:
