@@ -540,7 +540,8 @@ def bad_solve_call(draw, scene):
     if which == "progress":
         return method, {"progress": draw(st.sampled_from([5, "print", [print]]))}, ("progress",)
     if which == "method":
-        return draw(_not_one_of(tuple(pm.METHODS))), {}, ("method",)
+        # None is the default (tvd, or the cheapest method for error=) and "auto" a choice: both valid
+        return draw(_not_one_of((*pm.METHODS, "auto"), none=False)), {}, ("method",)
     return method, {"scene": draw(st.sampled_from([scene.to_dict(), "paper-fig2", None]))}, ("scene",)
 
 
