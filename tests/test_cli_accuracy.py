@@ -95,3 +95,25 @@ def test_error_request_passes_its_settings_and_prints_the_attempts(capsys, tmp_p
     loaded = pm.load(out)
     assert loaded.choice.target == 1e-3 and loaded.choice.space
     assert "attempt 1: tvd cfl=0.4 missed" in printed and "attempt 2: tvd cfl=0.1 ok" in printed
+
+
+# -- with the package's own estimator and request (tiny runs) ------------------------------------------------------
+def test_estimate_error_run_prints_what_the_file_keeps(capsys, tmp_path):
+    out = tmp_path / "real-est.nc"
+    assert main(["run", *TINY, "--estimate-error", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    loaded = pm.load(out)
+    estimate = loaded.error_estimate
+    assert estimate is not None and estimate.time is not None and estimate.space is not None
+    assert str(estimate) in printed
+    assert f"estimate cost    {loaded.stats['estimate_wall_time']:.3g} s of extra runs" in printed
+
+
+def test_error_request_run_prints_the_choice_the_file_keeps(capsys, tmp_path):
+    out = tmp_path / "real-req.nc"
+    assert main(["run", *TINY, "--error", "1e-3", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    loaded = pm.load(out)
+    choice = loaded.choice
+    assert (choice.request, choice.target, choice.method) == ("error", 1e-3, loaded.method)
+    assert choice.attempts and str(choice) in printed and str(loaded.error_estimate) in printed
