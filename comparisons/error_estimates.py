@@ -43,14 +43,12 @@ SETTINGS = ([("tvd", {"cfl": c}) for c in (0.4, 0.2)] + [("tvd-ssprk3", {"cfl": 
                for r in (1e-4, 1e-6, 1e-8)])
 REFERENCE = ("cvode-sparse", {"rtol": 1e-11, "atol": 1e-14})
 REFERENCE_FLOOR = 1e-9
-EXTREME_T_END = 2.0
+EXTREME_T_END = 1.0
 EXTREMES = {  # name -> t_end where it must be shorter than EXTREME_T_END (an explicit step bound)
     "bins D=0": None, "D=10": 0.05, "C=100": 0.05, "bins down to s=0.01": None, "sizes 0.01 and 1": None,
-    "ns=200, nz=5": None, "nz=3": None, "nearly monodisperse 0.99-1": None, "trace 1e-12": None,
-    "density contrast 100": None, "sharp layers": None, "never steady (paper flux)": None,
-    "uniform shear bimixture D=0": None, "C=10": 0.5, "D=1": 0.2, "spiky layers": None,
+    "ns=200, nz=5": None, "nz=3": None, "trace 1e-12": None, "density contrast 100": None,
+    "sharp layers": None, "uniform shear bimixture D=0": None, "spiky layers": None,
 }
-
 
 def exact_scenes():
     """name -> (scene, reference) of part (a)."""
@@ -88,18 +86,22 @@ def setting(options):
     return " ".join(f"{k}={v:g}" for k, v in options.items() if k != "atol")
 
 
-def case(rows, part, scene_name, method, options, true, estimate, cost, mark=""):
+def case(rows, part, scene_name, result, options, true, estimate, mark=""):
     ratio = None if estimate is None or true == 0 else estimate / true
-    rows.append({"part": part, "scene": scene_name, "method": method, "setting": setting(options),
-                 "true": true, "estimated": estimate, "ratio": ratio, "time_cost": cost, "mark": mark})
+    part_runs = result.error_estimate.time.runs
+    steps = sum(x["steps"] or 0 for x in part_runs) / result.stats["steps"] if result.stats.get("steps") else None
+    cost = result.stats["estimate_time_cost"]
+    rows.append({"part": part, "scene": scene_name, "method": result.method, "setting": setting(options),
+                 "true": true, "estimated": estimate, "ratio": ratio, "time_cost": cost, "steps_ratio": steps,
+                 "mark": mark})
     show = lambda v: "none" if v is None else f"{v:.3g}"  # noqa: E731
-    print(f"{part} {scene_name:30s} {method:13s} {setting(options):10s} true {show(true)}{mark:1s} "
-          f"estimated {show(estimate)} ratio {show(ratio)} cost {show(cost)}", flush=True)
+    print(f"{part} {scene_name:30s} {result.method:13s} {setting(options):10s} true {show(true)}{mark:1s} "
+          f"estimated {show(estimate)} ratio {show(ratio)} cost {show(cost)} steps {show(steps)}", flush=True)
 
 
 def failed(rows, part, scene_name, method, options, exc):
     rows.append({"part": part, "scene": scene_name, "method": method, "setting": setting(options),
-                 "true": None, "estimated": None, "ratio": None, "time_cost": None,
+                 "true": None, "estimated": None, "ratio": None, "time_cost": None, "steps_ratio": None,
                  "mark": f"run failed: {type(exc).__name__}"})
     print(f"{part} {scene_name:30s} {method:13s} {setting(options):10s} run failed: {type(exc).__name__}: "
           f"{str(exc).splitlines()[0][:100]}", flush=True)
@@ -115,8 +117,7 @@ def part_a(rows):
                 continue
             r = pm.estimate_error(r)
             true, mark = true_error(reference, r)
-            case(rows, "a", name, method, options, true, r.error_estimate.total,
-                 r.stats["estimate_time_cost"], mark)
+            case(rows, "a", name, r, options, true, r.error_estimate.total, mark)
 
 
 def part_b(rows):
@@ -124,6 +125,7 @@ def part_b(rows):
     for name, t_end in EXTREMES.items():
         t_end = t_end or EXTREME_T_END
         scene = scenes[name].replace(t_end=t_end, outputs=[0.0, t_end / 2, t_end])
+        begin = time.perf_counter()
         try:
             ref = solve(scene, *REFERENCE)
         except (pm.SolverError, ValueError) as exc:
@@ -138,8 +140,8 @@ def part_b(rows):
             r = pm.estimate_error(r, parts=("time",))
             true = largest_norm(r.phi - ref.phi, r.weights, r.model.grid.dz, "max")
             mark = "<" if true < REFERENCE_FLOOR else ""
-            case(rows, "b", name, method, options, true, r.error_estimate.time.value,
-                 r.stats["estimate_time_cost"], mark)
+            case(rows, "b", name, r, options, true, r.error_estimate.time.value, mark)
+        print(f"  ({name}: {time.perf_counter() - begin:.0f} s)", flush=True)
 
 
 def summary(rows, part):
@@ -156,8 +158,10 @@ def summary(rows, part):
               f"no number: {missing}; smallest ratio {min(ratios, default=math.nan):.3g}; "
               f"largest ratio {max(ratios, default=math.nan):.3g}")
     if costs:
-        print(f"  time-part cost: median {np.median(costs):.2f}, largest {max(costs):.2f}; "
-              f"above 1.5: {sum(c > 1.5 for c in costs)}/{len(costs)}")
+        steps = [r["steps_ratio"] for r in done if r["steps_ratio"] is not None]
+        print(f"  time-part cost (wall time over the run's): median {np.median(costs):.2f}, largest "
+              f"{max(costs):.2f}; above 1.5: {sum(c > 1.5 for c in costs)}/{len(costs)}; in steps: median "
+              f"{np.median(steps):.2f}, largest {max(steps):.2f}")
 
 
 def main(argv=None):
