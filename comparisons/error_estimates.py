@@ -45,10 +45,13 @@ REFERENCE = ("cvode-sparse", {"rtol": 1e-11, "atol": 1e-14})
 REFERENCE_FLOOR = 1e-9
 EXTREME_T_END = 1.0
 EXTREMES = {  # name -> t_end where it must be shorter than EXTREME_T_END (an explicit step bound)
-    "bins D=0": None, "D=10": 0.05, "C=100": 0.05, "bins down to s=0.01": None, "sizes 0.01 and 1": None,
-    "ns=200, nz=5": None, "nz=3": None, "trace 1e-12": None, "density contrast 100": None,
+    "bins D=0": None, "D=10": 0.05, "D=1": 0.2, "bins down to s=0.01": None, "ns=200, nz=5": None,
+    "nz=3": None, "nearly monodisperse 0.99-1": None, "trace 1e-12": None, "density contrast 100": None,
     "sharp layers": None, "uniform shear bimixture D=0": None, "spiky layers": None,
 }
+#: left out: "C=100" (its reference alone took 28 s to t = 0.01), "sizes 0.01 and 1" and "sizes 1e-4 and 1"
+#: (the reference stagnates), "nz=1000, ns=5", "t_end=1000", "C=10", "never steady (paper flux)" (cost)
+
 
 def exact_scenes():
     """name -> (scene, reference) of part (a)."""

@@ -83,17 +83,31 @@ def test_stats_keys_and_records_survive_save_load_and_pickle(tmp_path):
     assert "time:" in str(time_only.error_estimate) and "space:" not in str(time_only.error_estimate)
 
 
-def test_failed_tighter_run_gives_no_number_and_says_why():
+def test_failed_tighter_run_falls_back_to_a_same_grid_reference():
     scene = drift(nz=8)
     r = pm.solve(scene, "cvode", rtol=1e-5, atol=1e-9)
     # the tighter run needs more steps than the run took: its step limit makes it fail
     capped = pm.solve(scene, "cvode", rtol=1e-5, atol=1e-9, max_steps=r.stats["steps"])
     estimate = pm.estimate_error(capped).error_estimate
-    assert estimate.time.value is None and "could not be made" in estimate.time.note
-    assert estimate.total is None
+    assert "could not be made" in estimate.time.note and estimate.time.order is None
+    assert [(x["method"], x["rtol"]) for x in estimate.time.runs] == [("cvode", 1e-10)]
+    converged = pm.solve(scene, "cvode", rtol=1e-11, atol=1e-13)
+    true_time = largest_norm(capped.phi - converged.phi, capped.weights, capped.model.grid.dz, "max")
+    assert within_3x(estimate.time.value, true_time), (estimate.time.value, true_time)
     # nz = 8: the coarsest grid would have 2 cells
     assert estimate.space.value is None and "too small" in estimate.space.note
-    assert "no estimate" in str(estimate)
+    assert estimate.total is None and "no estimate" in str(estimate)
+
+
+def test_steps_set_by_the_outputs_fall_back_to_a_same_grid_reference():
+    """On 4 cells the stable step is longer than the outputs' spacing: a looser cfl changes nothing."""
+    scene = drift(nz=4)
+    r = pm.solve(scene, "tvd", t_eval=np.linspace(0.0, 0.3, 31))
+    time_part = pm.estimate_error(r, parts="time").error_estimate.time
+    assert "output times" in time_part.note and time_part.runs[0]["steps"] == r.stats["steps"]
+    converged = pm.solve(scene, "cvode", t_eval=r.t, rtol=1e-11, atol=1e-13)
+    true_time = largest_norm(r.phi - converged.phi, r.weights, r.model.grid.dz, "max")
+    assert true_time > 0 and within_3x(time_part.value, true_time), (time_part.value, true_time)
 
 
 def test_not_in_the_asymptotic_range_gives_no_number():

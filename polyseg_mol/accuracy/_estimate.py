@@ -29,7 +29,10 @@ def estimate_error(result, *, parts=PARTS, norm: str = "max", progress=None) -> 
       tolerance (``rtol/3``, ``atol/3``, the error taken proportional to the
       tolerance) for adaptive methods, at a looser cfl with the scheme's
       time order (observed from a third run where the cfl allows) for the
-      explicit TVD schemes;
+      explicit TVD schemes, the step ratio being that of the runs' steps.
+      Where the second run fails, or the output times and not the cfl set
+      the steps, a time-accurate run on the same grid (``cvode`` at rtol
+      1e-10) gives it, at a cost that may exceed the run's;
     - **space**: the difference between the semi-discrete solution on this
       grid and the PDE's cell averages, from time-accurate runs on
       ``nz // 2`` and ``nz // 4`` cells compared with the finer solution

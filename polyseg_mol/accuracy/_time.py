@@ -39,6 +39,11 @@ CFL_RATIO = 2.0
 TVD_ORDER = {"tvd": 1, "tvd-ssprk2": 2, "tvd-ssprk3": 3}
 #: an observed time order of an explicit scheme is used where it lies in [low, nominal + high]
 OBSERVED_LOW, OBSERVED_ABOVE = 0.5, 0.5
+#: a looser run whose mean step is less than this times the run's was not set by the cfl
+MIN_STEP_RATIO = 1.2
+#: the same-grid reference where Richardson's extrapolation cannot be used
+REFERENCE_METHODS = ("cvode", "cvode-gmres")
+REFERENCE_RTOL, REFERENCE_ATOL = 1e-10, 1e-13
 
 
 def extra_run(scene, method, t, options, progress):
@@ -102,46 +107,94 @@ def _adaptive(result, options, norm, progress):
            f"p = {p:g} (global error proportional to the tolerance)")
     r, failure = extra_run(result.scene, result.method, result.t, tight, progress)
     if r is None:
-        return None, how, p, None, f"the tighter run could not be made ({failure})", [], None
+        return reference(result, norm, progress, f"the tighter run could not be made ({failure})")
     error = (_phi(result) - _phi(r)) / (1.0 - q**-p)
     return _norm(result, error, norm), how, p, None, "", [run_record(r, tight)], error
 
 
 def _explicit(result, options, p, norm, progress):
     c = float(options["cfl"])
-    ratio = CFL_RATIO if CFL_RATIO * c <= 1.0 else 1.0 / c
-    if ratio <= 1.0 + 1e-9:  # cfl 1: the only change allowed is a tighter one
+    factor = CFL_RATIO if CFL_RATIO * c <= 1.0 else 1.0 / c
+    if factor <= 1.0 + 1e-9:  # cfl 1: the only change allowed is a tighter one
         return _explicit_tighter(result, options, c, p, norm, progress)
-    loose = {**options, "cfl": ratio * c}
+    loose = {**options, "cfl": factor * c}
     r1, failure = extra_run(result.scene, result.method, result.t, loose, progress)
-    how = (f"a {result.method} run at cfl {ratio * c:.3g} ({ratio:.3g} times the run's); the difference over "
-           f"({ratio:.3g}^p - 1)")
     if r1 is None:
-        return None, how, p, None, f"the looser run could not be made ({failure})", [], None
+        return reference(result, norm, progress, f"the looser run could not be made ({failure})")
     runs = [run_record(r1, loose)]
+    ratio = step_ratio(result, r1)
+    if ratio is None or ratio < MIN_STEP_RATIO:
+        return reference(result, norm, progress, f"a run at cfl {factor * c:.3g} took {r1.stats.get('steps')} "
+                         f"steps to the run's {result.stats.get('steps')}: the output times, not the cfl, set "
+                         "the steps", runs)
+    how = (f"a {result.method} run at cfl {factor * c:.3g}, {ratio:.3g} times the run's mean step; the "
+           f"difference over ({ratio:.3g}^p - 1)")
     d1 = difference(result, r1, norm)
     order, observed, note = float(p), None, ""
-    if ratio**2 * c <= 1.0 and d1 > 0:
-        looser = {**options, "cfl": ratio**2 * c}
+    if factor**2 * c <= 1.0 and d1 > 0:
+        looser = {**options, "cfl": factor**2 * c}
         r2, failure = extra_run(result.scene, result.method, result.t, looser, progress)
+        ratio2 = None if r2 is None else step_ratio(r1, r2)
         if r2 is not None:
             runs.append(run_record(r2, looser))
-            d2 = difference(r1, r2, norm)
-            observed = math.log(d2 / d1) / math.log(ratio) if d2 > 0 else None
+        if ratio2 is not None and ratio2 >= MIN_STEP_RATIO:
+            observed = observed_order(d1, difference(r1, r2, norm), ratio, ratio2)
             if observed is not None and OBSERVED_LOW <= observed <= p + OBSERVED_ABOVE:
                 order = observed
-                how += f", p observed from a third run at cfl {ratio**2 * c:.3g}"
+                how += f", p observed from a third run at cfl {factor**2 * c:.3g}"
             else:
-                note = (f"the order observed from cfl {ratio**2 * c:.3g} ({_plain(observed)}) is outside "
+                note = (f"the order observed from cfl {factor**2 * c:.3g} ({_plain(observed)}) is outside "
                         f"[{OBSERVED_LOW:g}, {p + OBSERVED_ABOVE:g}]; the nominal order {p} is used")
                 how += f", p = {p} (nominal)"
         else:
-            note = f"no observed order ({failure}); the nominal order {p} is used"
+            why = failure if r2 is None else "its steps were set by the output times"
+            note = f"no observed order ({why}); the nominal order {p} is used"
             how += f", p = {p} (nominal)"
     else:
         how += f", p = {p} (nominal)"
     error = (_phi(r1) - _phi(result)) / (ratio**order - 1.0)
     return _norm(result, error, norm), how, order, observed, note, runs, error
+
+
+def step_ratio(fine, coarse) -> float | None:
+    """The ratio of two runs' mean step sizes over the same times: their steps' ratio."""
+    a, b = fine.stats.get("steps"), coarse.stats.get("steps")
+    return a / b if a and b else None
+
+
+def observed_order(d1, d2, r1, r2) -> float | None:
+    """``p`` with ``d2 / d1 = r1^p (r2^p - 1) / (r1^p - 1)``: the differences ``d1`` of the runs at steps
+    ``h`` and ``r1 h`` and ``d2`` of those at ``r1 h`` and ``r1 r2 h``, errors ``~ h^p`` (bisection in
+    [0.05, 8]; None where ``d2 / d1`` lies outside what that range gives)."""
+    if not (d1 > 0 and d2 > 0):
+        return None
+    def excess(q):
+        return q * math.log(r1) + math.log((r2**q - 1.0) / (r1**q - 1.0)) - math.log(d2 / d1)
+    low, high = 0.05, 8.0
+    if excess(low) > 0 or excess(high) < 0:
+        return None
+    for _ in range(60):
+        mid = 0.5 * (low + high)
+        low, high = (mid, high) if excess(mid) < 0 else (low, mid)
+    return 0.5 * (low + high)
+
+
+def reference(result, norm, progress, why, runs=()):
+    """The time part from a run of a time-accurate method on the same grid (:data:`REFERENCE_METHODS` at
+    :data:`REFERENCE_RTOL`), where Richardson's extrapolation cannot be used: the difference is the run's
+    time error (plus the reference's, far smaller)."""
+    runs = list(runs)
+    options = {"rtol": REFERENCE_RTOL, "atol": REFERENCE_ATOL}
+    failures = []
+    for method in REFERENCE_METHODS:
+        how = f"a {method} run at rtol {REFERENCE_RTOL:g} on the same grid; the difference"
+        r, failure = extra_run(result.scene, method, result.t, options, progress)
+        if r is not None:
+            runs.append(run_record(r, options))
+            error = _phi(result) - _phi(r)
+            return _norm(result, error, norm), how, None, None, why, runs, error
+        failures.append(failure)
+    return None, how, None, None, f"{why}; no reference run either ({'; '.join(failures)})", runs, None
 
 
 def _explicit_tighter(result, options, c, p, norm, progress):
