@@ -198,12 +198,14 @@ class MethodChoice:
 
     def __str__(self) -> str:
         target = "" if self.target is None else f" to error {self.target:.3g}"
-        lines = [f"{self.request}{target}: {self.method} {plain_options(self.options)} -- {self.reason}"]
+        lines = [" ".join(filter(None, (f"{self.request}{target}: {self.method}", plain_options(self.options),
+                                        f"-- {self.reason}")))]
         for i, a in enumerate(self.attempts, 1):
             extra = "" if a.estimate is None else f", estimated error {a.estimate:.3g}"
             wall = "" if a.wall_time is None else f", {a.wall_time:.3g} s"
             message = f": {a.message}" if a.message else ""
-            lines.append(f"  attempt {i}: {a.method} {plain_options(a.options)} {a.status}{wall}{extra}{message}")
+            words = " ".join(filter(None, (f"  attempt {i}: {a.method}", plain_options(a.options), a.status)))
+            lines.append(f"{words}{wall}{extra}{message}")
         return "\n".join(lines)
 
 

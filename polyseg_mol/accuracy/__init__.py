@@ -8,7 +8,8 @@
   tolerance (and with ``space=True`` the grid) of least predicted cost
   for the requested error, from what the package measured of each method.
 - :func:`solve_auto`: ``solve(scene, method="auto")``: a method chosen from
-  the scene, with a fall-back chain on :class:`~polyseg_mol.SolverError`.
+  the scene, with a fall-back chain on :class:`~polyseg_mol.SolverError`;
+  :func:`candidates` gives the chain without running it.
 
 docs/choosing-a-method.md explains the choices, docs/verification.md shows
 the estimates against true errors.
@@ -18,13 +19,14 @@ from typing import TYPE_CHECKING
 
 from .._lazy import lazy
 
-__all__ = ["estimate_error", "solve_auto", "solve_to_error"]
+__all__ = ["Candidate", "candidates", "estimate_error", "solve_auto", "solve_to_error"]
 
 __getattr__, __dir__ = lazy(__name__, {
-    "estimate_error": "._estimate", "solve_to_error": "._request", "solve_auto": "._auto",
+    "estimate_error": "._estimate", "solve_to_error": "._request",
+    "Candidate": "._auto", "candidates": "._auto", "solve_auto": "._auto",
 })
 
 if TYPE_CHECKING:
-    from ._auto import solve_auto
+    from ._auto import Candidate, candidates, solve_auto
     from ._estimate import estimate_error
     from ._request import solve_to_error
