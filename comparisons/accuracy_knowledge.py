@@ -3,19 +3,21 @@ its steps and its cost per step and unknown.
 
 Adaptive methods run over a ladder of ``rtol`` (``atol = 1e-3 rtol``, as the work-precision study uses),
 explicit ones over ``cfl``, on one scene; the error is the largest max-norm ``|phi - ref|`` over the outputs
-against ``cvode-sparse`` at rtol 1e-11, atol 1e-14 on the same grid.  Each method's first run in this process
-gives its compile (or first-use) cost.  The output is the Python literal pasted as ``MEASURED`` into
-``polyseg_mol/accuracy/_knowledge.py``::
+against ``cvode-sparse`` at rtol 1e-11, atol 1e-14 on the same grid.  The cost per step is measured again on
+a larger grid (``scaling``), and each method's compilation in a fresh process (its ``compile_times`` less the
+imports, with the package's disk caches as they are) on both grids (``first_use``).  The output is the
+Python literal pasted as ``MEASURED`` into ``polyseg_mol/accuracy/_knowledge.py``::
 
-    python comparisons/accuracy_knowledge.py            # about 3 minutes on 2 cores
+    python comparisons/accuracy_knowledge.py            # about 4 minutes on 2 cores
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import pprint
 import subprocess
-import time
+import sys
 
 import numpy as np
 
@@ -38,6 +40,23 @@ def scene(nz=SCENE["nz"], ns=SCENE["ns"]):
                                                     "numerics.limiter": SCENE["limiter"]})
 
 
+FIRST_USE = """
+import json, polyseg_mol as pm
+s = pm.Scene.builtin("paper-fig2").override({{"grid.nz": {nz}, "sizes.ns": {ns},
+                                              "numerics.limiter": "vanalbada"}}).replace(t_end=0.05)
+r = pm.solve(s, {method!r})
+print(json.dumps(r.compile_times))
+"""
+
+
+def first_use(method, nz, ns) -> float:
+    """Seconds of compilation (imports apart) of the method's first run in a fresh process, on the grid."""
+    out = subprocess.run([sys.executable, "-c", FIRST_USE.format(nz=nz, ns=ns, method=method)],
+                         capture_output=True, text=True, check=True).stdout
+    times = json.loads(out.strip().splitlines()[-1])
+    return round(sum(v for k, v in times.items() if not k.startswith("import ")), 3)
+
+
 def scaling() -> dict:
     """Each method's wall time per step and unknown on the larger grid (one run each, first use apart)."""
     s = scene(SCALING["nz"], SCALING["ns"]).replace(t_end=SCALING["t_end"])
@@ -53,6 +72,12 @@ def scaling() -> dict:
     return out
 
 
+def first_uses() -> dict:
+    """Each method's compilation in a fresh process, on the ladder's grid and on the larger one."""
+    grids = ((SCENE["nz"], SCENE["ns"]), (SCALING["nz"], SCALING["ns"]))
+    return {m: {nz * ns: first_use(m, nz, ns) for nz, ns in grids} for m in (*ADAPTIVE, *EXPLICIT)}
+
+
 def error(result, reference, weights) -> float:
     return largest_norm(result.phi - reference.phi, weights, 1.0 / result.scene.nz, "max")
 
@@ -65,16 +90,12 @@ def rates(s) -> tuple:
 
 
 def measure(method, setting, values, s, reference, weights) -> dict:
-    rows = {setting: [], "error": [], "steps": [], "wall_per_step_unknown": [], "compile": None}
+    rows = {setting: [], "error": [], "steps": [], "wall_per_step_unknown": []}
     unknowns = s.nz * s.n_sizes
     for value in values:
         options = {"cfl": value} if setting == "cfl" else {}
         rtol, atol = (value, 1e-3 * value) if setting == "rtol" else (None, None)
-        start = time.perf_counter()
         r = run(s, method, None, rtol, atol, None, None, options)
-        end_to_end = time.perf_counter() - start
-        if rows["compile"] is None:  # the first run of the method in this process: its first-use cost
-            rows["compile"] = round(max(end_to_end - r.stats["wall_time"], 0.0), 3)
         rows[setting].append(value)
         rows["error"].append(float(f"{error(r, reference, weights):.3g}"))
         rows["steps"].append(int(r.stats["steps"]))
@@ -102,6 +123,7 @@ def main():
     for m in EXPLICIT:
         measured["explicit"][m] = measure(m, "cfl", CFLS, s, reference, weights)
     measured["scaling"] = scaling()
+    measured["first_use"] = first_uses()
     print("MEASURED = ", end="")
     pprint.pprint(measured, width=118, sort_dicts=False)
 

@@ -16,7 +16,9 @@ assumptions, which the run's error estimate then checks:
   depend much on the scene (an implicit step follows the solution; the
   steps of ``cvode-gmres`` barely change with the grid), and its cost per
   step is an overhead plus a part proportional to the unknowns ``nz * ns``,
-  from the cost per step measured on two grids;
+  from the cost per step measured on two grids, plus the compilation a
+  fresh process makes for the method (imports apart) on the measured grid
+  nearest in size;
 - an explicit scheme's steps are the ones it predicts itself
   (:func:`~polyseg_mol.accuracy._auto.explicit_steps`), and its error
   depends on the step ``dt = cfl / rate``: the measured error at the same
@@ -34,7 +36,7 @@ import numpy as np
 
 #: Pasted from ``python comparisons/accuracy_knowledge.py`` (the command and commit are its first entries).
 MEASURED = {'command': 'python comparisons/accuracy_knowledge.py',
- 'commit': '675ac24',
+ 'commit': '40e90d7',
  'scene': 'paper-fig2, nz = 50, ns = 20, limiter vanalbada, t in [0, 25]',
  'unknowns': 1000,
  't_end': 25.0,
@@ -43,71 +45,71 @@ MEASURED = {'command': 'python comparisons/accuracy_knowledge.py',
  'adaptive': {'cvode-gmres': {'rtol': [0.001, 0.0001, 1e-05, 1e-06, 1e-07, 1e-08, 1e-09],
                               'error': [0.000465, 6.81e-05, 1.34e-05, 1.85e-06, 6.81e-07, 3.07e-07, 3.03e-08],
                               'steps': [62, 97, 143, 251, 413, 551, 989],
-                              'wall_per_step_unknown': [2.08e-06,
-                                                        1.37e-06,
-                                                        1.35e-06,
-                                                        1.09e-06,
-                                                        9.07e-07,
-                                                        9.13e-07,
-                                                        1.24e-06],
-                              'compile': 0.001},
+                              'wall_per_step_unknown': [1.99e-06,
+                                                        1.69e-06,
+                                                        1.57e-06,
+                                                        1.42e-06,
+                                                        1.34e-06,
+                                                        1.51e-06,
+                                                        1.49e-06]},
               'cvode-sparse': {'rtol': [0.001, 0.0001, 1e-05, 1e-06, 1e-07, 1e-08, 1e-09],
                                'error': [0.0011, 0.000211, 6.74e-06, 1.3e-06, 6.85e-07, 2.34e-07, 2.25e-08],
                                'steps': [104, 144, 164, 213, 325, 518, 1000],
-                               'wall_per_step_unknown': [1.96e-06,
-                                                         2.36e-06,
-                                                         3.36e-06,
-                                                         2.13e-06,
-                                                         3.08e-06,
-                                                         3.6e-06,
-                                                         2.96e-06],
-                               'compile': 0.001},
+                               'wall_per_step_unknown': [1.15e-06,
+                                                         1.44e-06,
+                                                         1.41e-06,
+                                                         1.19e-06,
+                                                         1.03e-06,
+                                                         9.16e-07,
+                                                         1.02e-06]},
               'cvode': {'rtol': [0.001, 0.0001, 1e-05, 1e-06, 1e-07, 1e-08, 1e-09],
                         'error': [0.00111, 0.000214, 6.75e-06, 1.42e-06, 4.76e-07, 2.07e-07, 3.3e-08],
                         'steps': [105, 144, 165, 212, 328, 584, 1018],
-                        'wall_per_step_unknown': [3.78e-06,
-                                                  3.19e-06,
-                                                  2.7e-06,
-                                                  3.03e-06,
-                                                  2.23e-06,
-                                                  3.13e-06,
-                                                  2.11e-06],
-                        'compile': 0.001},
+                        'wall_per_step_unknown': [2.32e-06,
+                                                  2.13e-06,
+                                                  1.98e-06,
+                                                  1.8e-06,
+                                                  1.55e-06,
+                                                  1.54e-06,
+                                                  1.63e-06]},
               'scipy-bdf': {'rtol': [0.001, 0.0001, 1e-05, 1e-06, 1e-07, 1e-08, 1e-09],
                             'error': [0.000827, 0.000112, 1.54e-05, 2.47e-06, 1.1e-06, 2.61e-07, 5.92e-08],
                             'steps': [52, 75, 110, 167, 275, 488, 936],
-                            'wall_per_step_unknown': [1.49e-05,
-                                                      8.96e-06,
-                                                      6.48e-06,
-                                                      4.55e-06,
-                                                      4.22e-06,
-                                                      2.78e-06,
-                                                      8.72e-06],
-                            'compile': 0.11}},
+                            'wall_per_step_unknown': [6.21e-06,
+                                                      4.86e-06,
+                                                      3.98e-06,
+                                                      3.31e-06,
+                                                      3.13e-06,
+                                                      3.12e-06,
+                                                      6.56e-06]}},
  'explicit': {'tvd': {'cfl': [1.0, 0.5, 0.25],
                       'error': [0.00469, 0.00234, 0.00117],
                       'steps': [1175, 2349, 4697],
-                      'wall_per_step_unknown': [8.93e-07, 8.76e-07, 9.68e-07],
-                      'compile': 0.001},
+                      'wall_per_step_unknown': [3.64e-07, 3.8e-07, 3.97e-07]},
               'tvd-ssprk2': {'cfl': [1.0, 0.5, 0.25],
                              'error': [0.00051, 1.03e-05, 2.56e-06],
                              'steps': [1175, 2349, 4697],
-                             'wall_per_step_unknown': [1.73e-06, 1.16e-06, 1.51e-06],
-                             'compile': 0.001},
+                             'wall_per_step_unknown': [7.57e-07, 7.25e-07, 7.31e-07]},
               'tvd-ssprk3': {'cfl': [1.0, 0.5, 0.25],
                              'error': [1.43e-06, 1.75e-07, 2.23e-08],
                              'steps': [1175, 2349, 4697],
-                             'wall_per_step_unknown': [1.36e-06, 1.25e-06, 9.57e-07],
-                             'compile': 0.001}},
+                             'wall_per_step_unknown': [1.04e-06, 1.04e-06, 1.12e-06]}},
  'scaling': {'scene': 'paper-fig2, nz = 200, ns = 40, limiter vanalbada, t in [0, 1]',
              'unknowns': 8000,
-             'wall_per_step_unknown': {'cvode-gmres': 4.4e-07,
-                                       'cvode-sparse': 5.55e-06,
-                                       'cvode': 4.52e-06,
-                                       'scipy-bdf': 6.25e-06,
-                                       'tvd': 2.18e-08,
-                                       'tvd-ssprk2': 4.24e-08,
-                                       'tvd-ssprk3': 5.87e-08}}}
+             'wall_per_step_unknown': {'cvode-gmres': 4.75e-07,
+                                       'cvode-sparse': 4.37e-06,
+                                       'cvode': 2.79e-06,
+                                       'scipy-bdf': 4.73e-06,
+                                       'tvd': 2.14e-08,
+                                       'tvd-ssprk2': 3.76e-08,
+                                       'tvd-ssprk3': 5.43e-08}},
+ 'first_use': {'cvode-gmres': {1000: 0, 8000: 0},
+               'cvode-sparse': {1000: 0.446, 8000: 0.807},
+               'cvode': {1000: 0, 8000: 0},
+               'scipy-bdf': {1000: 0, 8000: 0},
+               'tvd': {1000: 0, 8000: 0.528},
+               'tvd-ssprk2': {1000: 0, 8000: 0.625},
+               'tvd-ssprk3': {1000: 0, 8000: 0.717}}}
 
 #: The largest ``cfl`` an explicit scheme is given (its TVD bound under every limiter).
 MAX_CFL = 1.0
@@ -132,9 +134,8 @@ class Prediction(NamedTuple):
     steps : float
         The predicted steps.
     cost : float
-        The predicted seconds: the steps times the measured cost per step and
-        unknown times the unknowns, plus the method's first-use cost in a
-        fresh process.
+        The predicted seconds: the steps times the predicted cost per step,
+        plus the method's compilation in a fresh process.
     """
 
     method: str
@@ -205,6 +206,17 @@ def step_cost(method: str, unknowns: int) -> float:
     return overhead + slope * unknowns
 
 
+def first_use(method: str, unknowns: int) -> float:
+    """Seconds a fresh process compiles for the method (imports apart), as measured on the grid nearest to
+    ``unknowns`` (by their ratio): the back end, and so what is compiled, depends on the size."""
+    measured = MEASURED.get("first_use", {}).get(method)
+    if not measured:
+        return 0.0
+    sizes = sorted(int(n) for n in measured)
+    nearest = min(sizes, key=lambda n: abs(math.log(unknowns / n)))
+    return float(measured[nearest])
+
+
 def predict_adaptive(method: str, error: float, unknowns: int) -> Prediction | None:
     """The ``rtol`` whose measured error curve gives ``error``, its steps and cost; None where it would need an
     ``rtol`` below :data:`MIN_RTOL`.
@@ -221,7 +233,7 @@ def predict_adaptive(method: str, error: float, unknowns: int) -> Prediction | N
         return None
     value = float(f"{value:.3g}")
     n = _loglog(value, rtol, steps)
-    cost = n * step_cost(method, unknowns) + float(table["compile"])
+    cost = n * step_cost(method, unknowns) + first_use(method, unknowns)
     return Prediction(method, "rtol", value, _loglog(value, rtol[keep], envelope[keep]), n, cost)
 
 
@@ -250,7 +262,7 @@ def predict_explicit(method: str, error: float, unknowns: int, steps_at_cfl1: fl
     steps = steps_at_cfl1 / value
     if steps > max_steps:
         return None
-    cost = steps * step_cost(method, unknowns) + float(table["compile"])
+    cost = steps * step_cost(method, unknowns) + first_use(method, unknowns)
     return Prediction(method, "cfl", float(f"{value:.3g}"), predicted, steps, cost)
 
 
