@@ -4,8 +4,9 @@ its steps and its cost per step and unknown.
 Adaptive methods run over a ladder of ``rtol`` (``atol = 1e-3 rtol``, as the work-precision study uses),
 explicit ones over ``cfl``, on one scene; the error is the largest max-norm ``|phi - ref|`` over the outputs
 against ``cvode-sparse`` at rtol 1e-11, atol 1e-14 on the same grid.  The cost per step is measured again on
-a larger grid (``scaling``), and each method's compilation in a fresh process (its ``compile_times`` less the
-imports, with the package's disk caches as they are) on both grids (``first_use``).  The output is the
+a smaller and a larger grid (``scaling``), and each method's compilation in a fresh process (its
+``compile_times`` less the imports, with the package's disk caches as they are) on the ladder's grid and the
+larger one (``first_use``).  The output is the
 Python literal pasted as ``MEASURED`` into ``polyseg_mol/accuracy/_knowledge.py``::
 
     python comparisons/accuracy_knowledge.py            # about 4 minutes on 2 cores
@@ -31,8 +32,8 @@ EXPLICIT = ("tvd", "tvd-ssprk2", "tvd-ssprk3")
 RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)
 CFLS = (1.0, 0.5, 0.25)
 SCENE = {"nz": 50, "ns": 20, "limiter": "vanalbada"}
-#: The larger grid (and shorter run) the cost per step and unknown is measured on again, for its growth
-SCALING = {"nz": 200, "ns": 40, "t_end": 1.0, "rtol": 1e-5, "cfl": 1.0}
+#: The smaller and larger grids (and the shorter run) the cost per step is measured on again, for its growth
+SCALING = {"grids": ((20, 2), (200, 40)), "t_end": 1.0, "rtol": 1e-5, "cfl": 1.0}
 
 
 def scene(nz=SCENE["nz"], ns=SCENE["ns"]):
@@ -58,23 +59,25 @@ def first_use(method, nz, ns) -> float:
 
 
 def scaling() -> dict:
-    """Each method's wall time per step and unknown on the larger grid (one run each, first use apart)."""
-    s = scene(SCALING["nz"], SCALING["ns"]).replace(t_end=SCALING["t_end"])
-    out = {"scene": f"paper-fig2, nz = {s.nz}, ns = {s.n_sizes}, limiter {SCENE['limiter']}, t in [0, {s.t_end:g}]",
-           "unknowns": s.nz * s.n_sizes, "wall_per_step_unknown": {}}
-    for m in (*ADAPTIVE, *EXPLICIT):
-        adaptive = m in ADAPTIVE
-        tol = (SCALING["rtol"], 1e-3 * SCALING["rtol"]) if adaptive else (None, None)
-        args = (s, m, None, *tol, None, None, {} if adaptive else {"cfl": SCALING["cfl"]})
-        run(*args)  # first use: compilation, caches
-        r = run(*args)
-        out["wall_per_step_unknown"][m] = float(f"{r.stats['wall_time'] / r.stats['steps'] / out['unknowns']:.3g}")
+    """Each method's wall time per step on a smaller and a larger grid (one run each after a first use)."""
+    out = {"scene": f"paper-fig2, limiter {SCENE['limiter']}, t in [0, {SCALING['t_end']:g}]",
+           "grids": [list(g) for g in SCALING["grids"]], "unknowns": [nz * ns for nz, ns in SCALING["grids"]],
+           "wall_per_step": {m: [] for m in (*ADAPTIVE, *EXPLICIT)}}
+    for nz, ns in SCALING["grids"]:
+        s = scene(nz, ns).replace(t_end=SCALING["t_end"])
+        for m in (*ADAPTIVE, *EXPLICIT):
+            adaptive = m in ADAPTIVE
+            tol = (SCALING["rtol"], 1e-3 * SCALING["rtol"]) if adaptive else (None, None)
+            args = (s, m, None, *tol, None, None, {} if adaptive else {"cfl": SCALING["cfl"]})
+            run(*args)  # first use: compilation, caches
+            r = run(*args)
+            out["wall_per_step"][m].append(float(f"{r.stats['wall_time'] / r.stats['steps']:.3g}"))
     return out
 
 
 def first_uses() -> dict:
     """Each method's compilation in a fresh process, on the ladder's grid and on the larger one."""
-    grids = ((SCENE["nz"], SCENE["ns"]), (SCALING["nz"], SCALING["ns"]))
+    grids = ((SCENE["nz"], SCENE["ns"]), SCALING["grids"][-1])
     return {m: {nz * ns: first_use(m, nz, ns) for nz, ns in grids} for m in (*ADAPTIVE, *EXPLICIT)}
 
 

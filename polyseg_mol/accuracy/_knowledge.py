@@ -15,8 +15,8 @@ assumptions, which the run's error estimate then checks:
 - an adaptive method's error at a given ``rtol`` and its step count do not
   depend much on the scene (an implicit step follows the solution; the
   steps of ``cvode-gmres`` barely change with the grid), and its cost per
-  step is an overhead plus a part proportional to the unknowns ``nz * ns``,
-  from the cost per step measured on two grids, plus the compilation a
+  step follows the unknowns ``nz * ns`` as measured on three grids (log-log
+  between them, the smallest's overhead below them), plus the compilation a
   fresh process makes for the method (imports apart) on the measured grid
   nearest in size;
 - an explicit scheme's steps are the ones it predicts itself
@@ -36,7 +36,7 @@ import numpy as np
 
 #: Pasted from ``python comparisons/accuracy_knowledge.py`` (the command and commit are its first entries).
 MEASURED = {'command': 'python comparisons/accuracy_knowledge.py',
- 'commit': '40e90d7',
+ 'commit': 'e0fba1d',
  'scene': 'paper-fig2, nz = 50, ns = 20, limiter vanalbada, t in [0, 25]',
  'unknowns': 1000,
  't_end': 25.0,
@@ -45,71 +45,72 @@ MEASURED = {'command': 'python comparisons/accuracy_knowledge.py',
  'adaptive': {'cvode-gmres': {'rtol': [0.001, 0.0001, 1e-05, 1e-06, 1e-07, 1e-08, 1e-09],
                               'error': [0.000465, 6.81e-05, 1.34e-05, 1.85e-06, 6.81e-07, 3.07e-07, 3.03e-08],
                               'steps': [62, 97, 143, 251, 413, 551, 989],
-                              'wall_per_step_unknown': [1.99e-06,
-                                                        1.69e-06,
-                                                        1.57e-06,
-                                                        1.42e-06,
-                                                        1.34e-06,
-                                                        1.51e-06,
-                                                        1.49e-06]},
+                              'wall_per_step_unknown': [2.18e-06,
+                                                        1.92e-06,
+                                                        1.82e-06,
+                                                        1.5e-06,
+                                                        1.43e-06,
+                                                        1.53e-06,
+                                                        1.65e-06]},
               'cvode-sparse': {'rtol': [0.001, 0.0001, 1e-05, 1e-06, 1e-07, 1e-08, 1e-09],
                                'error': [0.0011, 0.000211, 6.74e-06, 1.3e-06, 6.85e-07, 2.34e-07, 2.25e-08],
                                'steps': [104, 144, 164, 213, 325, 518, 1000],
-                               'wall_per_step_unknown': [1.15e-06,
-                                                         1.44e-06,
-                                                         1.41e-06,
-                                                         1.19e-06,
-                                                         1.03e-06,
-                                                         9.16e-07,
-                                                         1.02e-06]},
+                               'wall_per_step_unknown': [2.52e-06,
+                                                         3.19e-06,
+                                                         3.03e-06,
+                                                         2.36e-06,
+                                                         2.01e-06,
+                                                         1.92e-06,
+                                                         2.18e-06]},
               'cvode': {'rtol': [0.001, 0.0001, 1e-05, 1e-06, 1e-07, 1e-08, 1e-09],
                         'error': [0.00111, 0.000214, 6.75e-06, 1.42e-06, 4.76e-07, 2.07e-07, 3.3e-08],
                         'steps': [105, 144, 165, 212, 328, 584, 1018],
-                        'wall_per_step_unknown': [2.32e-06,
-                                                  2.13e-06,
-                                                  1.98e-06,
-                                                  1.8e-06,
-                                                  1.55e-06,
-                                                  1.54e-06,
-                                                  1.63e-06]},
+                        'wall_per_step_unknown': [2.25e-06,
+                                                  2.04e-06,
+                                                  2.07e-06,
+                                                  1.42e-06,
+                                                  1.5e-06,
+                                                  1.73e-06,
+                                                  1.56e-06]},
               'scipy-bdf': {'rtol': [0.001, 0.0001, 1e-05, 1e-06, 1e-07, 1e-08, 1e-09],
                             'error': [0.000827, 0.000112, 1.54e-05, 2.47e-06, 1.1e-06, 2.61e-07, 5.92e-08],
                             'steps': [52, 75, 110, 167, 275, 488, 936],
-                            'wall_per_step_unknown': [6.21e-06,
-                                                      4.86e-06,
-                                                      3.98e-06,
-                                                      3.31e-06,
-                                                      3.13e-06,
-                                                      3.12e-06,
-                                                      6.56e-06]}},
+                            'wall_per_step_unknown': [5.11e-06,
+                                                      5.89e-06,
+                                                      4.93e-06,
+                                                      4.15e-06,
+                                                      3.9e-06,
+                                                      3.66e-06,
+                                                      6.61e-06]}},
  'explicit': {'tvd': {'cfl': [1.0, 0.5, 0.25],
                       'error': [0.00469, 0.00234, 0.00117],
                       'steps': [1175, 2349, 4697],
-                      'wall_per_step_unknown': [3.64e-07, 3.8e-07, 3.97e-07]},
+                      'wall_per_step_unknown': [3.43e-07, 3.17e-07, 3.72e-07]},
               'tvd-ssprk2': {'cfl': [1.0, 0.5, 0.25],
                              'error': [0.00051, 1.03e-05, 2.56e-06],
                              'steps': [1175, 2349, 4697],
-                             'wall_per_step_unknown': [7.57e-07, 7.25e-07, 7.31e-07]},
+                             'wall_per_step_unknown': [6.43e-07, 7.53e-07, 6.79e-07]},
               'tvd-ssprk3': {'cfl': [1.0, 0.5, 0.25],
                              'error': [1.43e-06, 1.75e-07, 2.23e-08],
                              'steps': [1175, 2349, 4697],
-                             'wall_per_step_unknown': [1.04e-06, 1.04e-06, 1.12e-06]}},
- 'scaling': {'scene': 'paper-fig2, nz = 200, ns = 40, limiter vanalbada, t in [0, 1]',
-             'unknowns': 8000,
-             'wall_per_step_unknown': {'cvode-gmres': 4.75e-07,
-                                       'cvode-sparse': 4.37e-06,
-                                       'cvode': 2.79e-06,
-                                       'scipy-bdf': 4.73e-06,
-                                       'tvd': 2.14e-08,
-                                       'tvd-ssprk2': 3.76e-08,
-                                       'tvd-ssprk3': 5.43e-08}},
+                             'wall_per_step_unknown': [1.09e-06, 1.04e-06, 1.13e-06]}},
+ 'scaling': {'scene': 'paper-fig2, limiter vanalbada, t in [0, 1]',
+             'grids': [[20, 2], [200, 40]],
+             'unknowns': [40, 8000],
+             'wall_per_step': {'cvode-gmres': [0.00103, 0.00419],
+                               'cvode-sparse': [0.000607, 0.0282],
+                               'cvode': [0.000672, 0.0246],
+                               'scipy-bdf': [0.00156, 0.0401],
+                               'tvd': [0.000453, 0.000143],
+                               'tvd-ssprk2': [0.000842, 0.000267],
+                               'tvd-ssprk3': [0.00115, 0.000397]}},
  'first_use': {'cvode-gmres': {1000: 0, 8000: 0},
-               'cvode-sparse': {1000: 0.446, 8000: 0.807},
+               'cvode-sparse': {1000: 0.539, 8000: 0.734},
                'cvode': {1000: 0, 8000: 0},
                'scipy-bdf': {1000: 0, 8000: 0},
-               'tvd': {1000: 0, 8000: 0.528},
-               'tvd-ssprk2': {1000: 0, 8000: 0.625},
-               'tvd-ssprk3': {1000: 0, 8000: 0.717}}}
+               'tvd': {1000: 0, 8000: 0.751},
+               'tvd-ssprk2': {1000: 0, 8000: 0.73},
+               'tvd-ssprk3': {1000: 0, 8000: 0.759}}}
 
 #: The largest ``cfl`` an explicit scheme is given (its TVD bound under every limiter).
 MAX_CFL = 1.0
@@ -189,21 +190,18 @@ def exponent(method: str) -> float:
 
 
 def step_cost(method: str, unknowns: int) -> float:
-    """Predicted seconds per step at ``unknowns``: an overhead plus a part proportional to the unknowns,
-    through the measured ladder's median cost per step and that of the larger grid of ``MEASURED["scaling"]``
-    (both parts kept non-negative: a back end that turns faster on the larger grid is not extrapolated to
-    cost nothing)."""
+    """Predicted seconds per step at ``unknowns``: interpolated in log-log between the measured grids (the
+    ladder's median and those of ``MEASURED["scaling"]``), constant below the smallest (a step's overhead)
+    and extended along the last slope above the largest."""
     table = MEASURED["adaptive"].get(method) or MEASURED["explicit"][method]
-    n1 = MEASURED["unknowns"]
-    c1 = float(np.median(table["wall_per_step_unknown"])) * n1
+    points = {MEASURED["unknowns"]: float(np.median(table["wall_per_step_unknown"])) * MEASURED["unknowns"]}
     scaling = MEASURED.get("scaling", {})
-    larger = scaling.get("wall_per_step_unknown", {}).get(method)
-    if larger is None:
-        return c1 * unknowns / n1
-    n2 = scaling["unknowns"]
-    slope = max((larger * n2 - c1) / (n2 - n1), 0.0)
-    overhead = max(c1 - slope * n1, 0.0)
-    return overhead + slope * unknowns
+    for n, c in zip(scaling.get("unknowns", ()), scaling.get("wall_per_step", {}).get(method, ()), strict=False):
+        points[int(n)] = float(c)
+    sizes = sorted(points)
+    if unknowns <= sizes[0] or len(sizes) == 1:
+        return points[sizes[0]] * (1.0 if unknowns <= sizes[0] else unknowns / sizes[0])
+    return _loglog(unknowns, sizes, [points[n] for n in sizes])
 
 
 def first_use(method: str, unknowns: int) -> float:
