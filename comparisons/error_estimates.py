@@ -1,4 +1,4 @@
-"""Error estimates against true errors (issue 21's acceptance on estimates).
+"""Error estimates against true errors: the study behind the table in docs/verification.md.
 
 (a) Exact references -- the uniform-shear bimixture steady state, the paper
 scene's steady state (``exact.steady_state``), a Riemann problem (a fan
@@ -8,7 +8,8 @@ reach a wall (``exact.riemann``), the manufactured ``drift`` and
 (time + space) of each run against its true error, ``exact.error``'s max
 norm of phi (for a steady reference at the last output; a run whose steady
 criterion is above ``exact.error``'s threshold there is compared directly
-with the reference's cell averages and marked ``*``).
+with the reference's cell averages and marked ``*``); the Riemann fan once
+more in the L1 norm.
 
 (b) Extreme scenes (``polyseg_mol.studies.extreme_scenes()``, :data:`EXTREMES`,
 with ``t_end`` cut to :data:`EXTREME_T_END` and outputs at its half and end):
@@ -76,13 +77,14 @@ def solve(scene, method, options):
     return pm.solve(scene, method, rtol=options.pop("rtol", None), atol=options.pop("atol", None), **options)
 
 
-def true_error(reference, result):
-    """``(max error, mark)``: exact.error's, or for a run not steady by its criterion the direct comparison."""
+def true_error(reference, result, norm="max"):
+    """``(error, mark)`` in ``norm``: exact.error's, or for a run not steady by its criterion the direct
+    comparison."""
     try:
-        return exact.error(reference, result).max, ""
+        return getattr(exact.error(reference, result), norm), ""
     except ValueError:
         e = result.phi[-1] - reference.cell_averages(result.model.nz, result.t[-1])
-        return largest_norm(e[None], result.weights, result.model.grid.dz, "max"), "*"
+        return largest_norm(e[None], result.weights, result.model.grid.dz, norm), "*"
 
 
 def setting(options):
@@ -111,15 +113,20 @@ def failed(rows, part, scene_name, method, options, exc):
 
 
 def part_a(rows):
-    for name, (scene, reference) in exact_scenes().items():
+    """Every exact reference in the max norm; the Riemann fan also in L1 (its max-norm error at the fan's
+    kinks falls too slowly with the grid for an estimate from coarser grids, which then gives no number)."""
+    cases = [(name, scene, reference, "max") for name, (scene, reference) in exact_scenes().items()]
+    cases += [(f"{name} (L1)", scene, reference, "l1") for name, (scene, reference) in exact_scenes().items()
+              if name == "riemann fan"]
+    for name, scene, reference, norm in cases:
         for method, options in SETTINGS:
             try:
                 r = solve(scene, method, options)
             except (pm.SolverError, ValueError) as exc:
                 failed(rows, "a", name, method, options, exc)
                 continue
-            r = pm.estimate_error(r)
-            true, mark = true_error(reference, r)
+            r = pm.estimate_error(r, norm=norm)
+            true, mark = true_error(reference, r, norm)
             case(rows, "a", name, r, options, true, r.error_estimate.total, mark)
 
 
