@@ -3,13 +3,15 @@ its steps and its cost per step and unknown.
 
 Adaptive methods run over a ladder of ``rtol`` (``atol = 1e-3 rtol``, as the work-precision study uses),
 explicit ones over ``cfl``, on one scene; the error is the largest max-norm ``|phi - ref|`` over the outputs
-against ``cvode-sparse`` at rtol 1e-11, atol 1e-14 on the same grid.  The cost per step is measured again on
-a smaller and a larger grid (``scaling``), and each method's compilation in a fresh process (its
-``compile_times`` less the imports, with the package's disk caches as they are) on the ladder's grid and the
-larger one (``first_use``).  The output is the
-Python literal pasted as ``MEASURED`` into ``polyseg_mol/accuracy/_knowledge.py``::
+against ``cvode-sparse`` at rtol 1e-11, atol 1e-14 on the same grid.  The adaptive methods' error and steps
+are measured again on other scenes (``curves``: the refined paper grid and a bidisperse scene without
+diffusion), so that the prediction can take a central curve and its scatter over scenes.
+The cost per step is measured again on a smaller and a larger grid (``scaling``), and each method's
+compilation in a fresh process (its ``compile_times`` less the imports, with the package's disk caches as they
+are) on the ladder's grid and the larger one (``first_use``).  The output is the Python literal
+pasted as ``MEASURED`` into ``polyseg_mol/accuracy/_knowledge.py``::
 
-    python comparisons/accuracy_knowledge.py            # about 4 minutes on 2 cores
+    python comparisons/accuracy_knowledge.py            # about 9 minutes on 2 cores
 """
 
 from __future__ import annotations
@@ -34,6 +36,13 @@ CFLS = (1.0, 0.5, 0.25)
 SCENE = {"nz": 50, "ns": 20, "limiter": "vanalbada"}
 #: The smaller and larger grids (and the shorter run) the cost per step is measured on again, for its growth
 SCALING = {"grids": ((20, 2), (200, 40)), "t_end": 1.0, "rtol": 1e-5, "cfl": 1.0}
+#: The other scenes the adaptive methods' curves are measured on: (builtin, overrides, t_end, methods).
+#: scipy-bdf is left out on the refined grid, where its step costs most (it is never the cheapest there).
+CURVES = {
+    "paper-fig2 nz=200 ns=40 vanalbada, t in [0, 25]":
+        ("paper-fig2", {"grid.nz": 200, "sizes.ns": 40, "numerics.limiter": "vanalbada"}, None, ADAPTIVE[:3]),
+    "fig4b nz=40, t in [0, 4]": ("fig4b", {"grid.nz": 40}, 4.0, ADAPTIVE),
+}
 
 
 def scene(nz=SCENE["nz"], ns=SCENE["ns"]):
@@ -106,6 +115,21 @@ def measure(method, setting, values, s, reference, weights) -> dict:
     return rows
 
 
+def curves() -> dict:
+    """The adaptive methods' error and steps over the ladder on each scene of :data:`CURVES`."""
+    from polyseg_mol.model._mixture import size_classes
+
+    out = {}
+    for label, (name, overrides, t_end, methods) in CURVES.items():
+        s = pm.Scene.builtin(name).override(overrides)
+        s = s if t_end is None else s.replace(t_end=t_end)
+        reference = run(s, "cvode-sparse", None, 1e-11, 1e-14, None, None, {})
+        weights = size_classes(s).w
+        out[label] = {"unknowns": s.nz * s.n_sizes,
+                      **{m: measure(m, "rtol", RTOLS, s, reference, weights) for m in methods}}
+    return out
+
+
 def main():
     argparse.ArgumentParser(description=__doc__.split("\n\n")[0]).parse_args()
     s = scene()
@@ -125,6 +149,7 @@ def main():
         measured["adaptive"][m] = measure(m, "rtol", RTOLS, s, reference, weights)
     for m in EXPLICIT:
         measured["explicit"][m] = measure(m, "cfl", CFLS, s, reference, weights)
+    measured["curves"] = curves()
     measured["scaling"] = scaling()
     measured["first_use"] = first_uses()
     print("MEASURED = ", end="")
