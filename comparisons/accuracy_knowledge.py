@@ -153,7 +153,7 @@ def main():
     measured["scaling"] = scaling()
     measured["first_use"] = first_uses()
     print("MEASURED = ", end="")
-    pprint.pprint(measured, width=118, sort_dicts=False)
+    pprint.pprint(measured, width=118, sort_dicts=False, compact=True)
 
 
 if __name__ == "__main__":

@@ -50,7 +50,7 @@ def test_chosen_run_meets_the_request_against_a_tight_reference():
 def test_named_method_gets_only_its_tolerance_chosen():
     r = chosen(1e-5, "cvode")
     assert r.method == "cvode" and {a.method for a in r.choice.attempts} == {"cvode"}
-    predicted = knowledge.predict_adaptive("cvode", request.SAFETY * 1e-5, SCENE.nz * SCENE.n_sizes)
+    predicted = knowledge.predict_adaptive("cvode", knowledge.AIM * 1e-5, SCENE.nz * SCENE.n_sizes)
     assert r.choice.attempts[0].options["rtol"] == predicted.value
     assert r.choice.attempts[0].options["atol"] == pytest.approx(knowledge.ATOL_RATIO * predicted.value)
 
@@ -69,10 +69,15 @@ def test_bad_requests_are_refused():
 
 
 def _optimistic(monkeypatch, method, factor):
-    """The measured curve of ``method`` made ``factor`` times too optimistic: its first setting misses."""
+    """The measured curves of ``method`` (on every scene) made ``factor`` times too optimistic: its first
+    setting misses."""
     table = knowledge.MEASURED["adaptive"][method]
     monkeypatch.setitem(knowledge.MEASURED["adaptive"], method,
                         {**table, "error": [e / factor for e in table["error"]]})
+    for curves in knowledge.MEASURED.get("curves", {}).values():
+        if method in curves:
+            monkeypatch.setitem(curves, method,
+                                {**curves[method], "error": [e / factor for e in curves[method]["error"]]})
 
 
 def test_a_miss_tightens_once_and_records_both_attempts(monkeypatch):
@@ -127,3 +132,18 @@ def test_space_request_meets_the_total_by_its_estimate():
     assert r.choice.attempts[0].options["nz"] == 20 and r.choice.attempts[-1].options["nz"] == r.scene.nz
     assert r.error_estimate.time is not None and r.error_estimate.space is not None
     assert r.error_estimate.total <= 1e-2
+
+
+def test_central_curve_is_the_geometric_mean_over_the_measured_scenes(monkeypatch):
+    measured = knowledge.curves("cvode")
+    assert len(measured) >= 3  # the ladder's scene and those of MEASURED["curves"]
+    rtol, error, _ = knowledge.central("cvode")
+    lowest = np.min([e for _, e, _ in measured], axis=0)
+    highest = np.max([e for _, e, _ in measured], axis=0)
+    assert np.all(lowest <= error) and np.all(error <= highest)
+    # one scene's errors 8x larger: the central curve k-th root of 8 larger (k scenes), the scatter grows
+    before = knowledge.scatter()
+    _, curves = next(iter(knowledge.MEASURED["curves"].items()))
+    monkeypatch.setitem(curves, "cvode", {**curves["cvode"], "error": [8 * e for e in curves["cvode"]["error"]]})
+    assert knowledge.central("cvode")[1] == pytest.approx(error * 8 ** (1 / len(measured)))
+    assert knowledge.scatter() > before and 0 < knowledge.AIM < 1

@@ -2,10 +2,14 @@
 
 For each candidate method (those of :func:`~polyseg_mol.accuracy._auto.candidates`
 for the scene, or the one named) the setting that reaches the request with a
-margin of :data:`SAFETY` is read off what the package measured of the method
+margin is read off what the package measured of the method
 (:mod:`~polyseg_mol.accuracy._knowledge`: its global error against ``rtol``
 or ``cfl``, its steps, its cost per step and unknown), and its cost predicted;
-the cheapest prediction runs first.  The run's time error is then estimated
+the cheapest prediction runs first.  An adaptive method aims at
+:data:`~polyseg_mol.accuracy._knowledge.AIM` times the request on its central
+curve (one geometric standard deviation of the measured curves' scatter over
+scenes below it), an explicit scheme, measured on one scene only, at
+:data:`SAFETY` times it.  The run's time error is then estimated
 (:func:`~polyseg_mol.estimate_error`, ``parts=("time",)``); above the request
 the setting is tightened once, from the observed ratio and the method's
 proportionality exponent, and the run made again.  A run that raises
@@ -37,8 +41,8 @@ from ..errors import SolverError
 from ..integrators import get_integrator
 from . import _knowledge as knowledge
 
-#: The predicted error aimed at, as a fraction of the request: the predictions carry the scene-to-scene
-#: spread of the measured curves.
+#: The predicted error an explicit scheme (and, with ``space=True``, the grid) aims at, as a fraction of the
+#: request: their curves were measured on one scene, so no scatter over scenes is known for them.
 SAFETY = 0.5
 #: The tightening after a miss aims at this fraction of the request.
 TIGHTEN_SAFETY = 0.5
@@ -152,7 +156,7 @@ def plans(scene, error, method=None, t_eval=None, *, steady_tol=None, options=No
                 dropped.append((name, "no measured error curve"))
             continue
         if cls.adaptive:
-            p = knowledge.predict_adaptive(measured, SAFETY * error, n)
+            p = knowledge.predict_adaptive(measured, knowledge.AIM * error, n)
             why = f"an rtol below {knowledge.MIN_RTOL:g}"
         else:
             limit = int(options.get("max_steps") or cls.defaults()["max_steps"])
