@@ -33,7 +33,7 @@ SCENES = ("sharp layers", "spiky layers", "density contrast 100", "densities, fi
 
 
 def layered_sharp():
-    """Issue 19's scene: sizes 0.3, 0.6, 1 in four sharp layers, C = 1, D = 0, nz = 40, t_end = 10."""
+    """The sharpest positivity scene: sizes 0.3, 0.6, 1 in four sharp layers, C = 1, D = 0, nz = 40, t_end = 10."""
     return pm.Scene(name="layered-sharp", nz=40, sizes=(0.3, 0.6, 1.0), mixture="layered",
                     layers=[{"top": 0.25, "fractions": [0, 0, 1]}, {"top": 0.5, "fractions": [0, 1, 0]},
                             {"top": 0.75, "fractions": [1, 0, 0]}, {"top": 1.0, "fractions": [0, 0, 1]}],
