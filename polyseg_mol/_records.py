@@ -197,8 +197,8 @@ class MethodChoice:
         return cls(**data)
 
     def __str__(self) -> str:
-        target = "" if self.target is None else f" to error {self.target:.3g}"
-        lines = [" ".join(filter(None, (f"{self.request}{target}: {self.method}", plain_options(self.options),
+        request = self.request if self.target is None else f"{self.request} {self.target:.3g}"
+        lines = [" ".join(filter(None, (f"{request}: {self.method}", plain_options(self.options),
                                         f"-- {self.reason}")))]
         for i, a in enumerate(self.attempts, 1):
             extra = "" if a.estimate is None else f", estimated error {a.estimate:.3g}"

@@ -207,7 +207,7 @@ class Prediction(NamedTuple):
         """The run's accuracy options."""
         if self.setting == "cfl":
             return {"cfl": self.value}
-        return {"rtol": self.value, "atol": ATOL_RATIO * self.value}
+        return {"rtol": self.value, "atol": float(f"{ATOL_RATIO * self.value:.3g}")}
 
 
 def known(method: str) -> bool:
