@@ -238,10 +238,11 @@ def test_gmres_preconditioner_keeps_what_the_exact_inverse_keeps(backend, fig2_s
 # Every method's steady stop is checked on both scenes; the costliest cases run with -m slow
 # only: on paper-fig2 a compilation each for the diffrax schemes and finite-difference
 # Jacobians for Radau (about 30 s together; their stop paths are checked on fig4a and in
-# test_diffrax.py by default), and on fig4a ida (7 s; its stop is checked on paper-fig2) and
-# diffrax-kvaerno5 (a 25 s compilation of its event program; kencarp4 checks that path).
+# test_diffrax.py by default), and on fig4a ida (7 s; its stop is checked on paper-fig2) and the
+# diffrax schemes (a compilation of each event program, 15-25 s; the steady stop of kencarp4 and
+# tsit5 is checked against segregation_time by test_diffrax.py's steady-event tests).
 SLOW_CASES = {("paper-fig2", m) for m in ("diffrax-kvaerno5", "diffrax-kencarp4", "scipy-radau")} | {
-    ("fig4a", "ida"), ("fig4a", "diffrax-kvaerno5")}
+    ("fig4a", "ida"), ("fig4a", "diffrax-kvaerno5"), ("fig4a", "diffrax-kencarp4")}
 SEGREGATION_CASES = [pytest.param(scene, method, marks=[pytest.mark.slow] if (scene, method) in SLOW_CASES else [])
                      for scene in ("paper-fig2", "fig4a") for method in STIFF]
 
