@@ -13,7 +13,8 @@ Cases (the main scene is ``paper-fig2`` with nz = 200, ns = 40, van Albada,
 t in [0, 25], outputs 0, 2, 5, 25, as in ``bench_integrators.py``; the
 tolerances are those that reach max |phi - ref| <= 1e-5 there):
 
-``gmres``   cvode-gmres, rtol 1e-5, atol 1e-8
+``gmres``   cvode-gmres, rtol 1e-5, atol 1e-8 (``backend="auto"``)
+``gmres-numba`` the same on ``backend="numba"`` (the baseline on its default: it has no numba back end)
 ``bdf``     scipy-bdf, rtol 5.6e-6, atol 5.6e-9
 ``ssprk3``  tvd-ssprk3 at cfl 1, its default backend
 ``big``     cvode-gmres, nz = 2000, ns = 500 (N = 1e6), rtol 1e-5, atol 1e-8, t in [0, 25]:
@@ -63,6 +64,7 @@ CHILD = textwrap.dedent("""
 
 CASES = {
     "gmres": (200, 40, "cvode-gmres", {"rtol": 1e-5, "atol": 1e-8}, 25.0),
+    "gmres-numba": (200, 40, "cvode-gmres", {"rtol": 1e-5, "atol": 1e-8, "backend": "numba"}, 25.0),
     "bdf": (200, 40, "scipy-bdf", {"rtol": 5.6e-6, "atol": 5.6e-9}, 25.0),
     "ssprk3": (200, 40, "tvd-ssprk3", {"cfl": 1.0}, 25.0),
 }
@@ -78,6 +80,12 @@ def run(checkout: Path, case, again=True, timeout=900.0) -> dict:
     if done.returncode != 0:
         return {"error": done.stderr.strip().splitlines()[-1] if done.stderr.strip() else f"exit {done.returncode}"}
     return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def for_baseline(case):
+    """``case`` without the settings an earlier checkout may not know (``backend``: its default there)."""
+    nz, ns, method, settings, t_end = case
+    return nz, ns, method, {k: v for k, v in settings.items() if k != "backend"}, t_end
 
 
 def best(records, key):
@@ -99,18 +107,21 @@ def main(argv=None):
     for _ in range(args.rounds):
         for n in names:
             for side, checkout in sides.items():
-                records[n, side].append(run(checkout, CASES[n]))
-    print(f"{'case':8s} {'baseline first':>15s} {'now first':>10s} {'ratio':>6s}   "
+                records[n, side].append(run(checkout, CASES[n] if side == "now" else for_baseline(CASES[n])))
+    print(f"{'case':11s} {'baseline first':>15s} {'now first':>10s} {'ratio':>6s}   "
           f"{'baseline again':>15s} {'now again':>10s} {'ratio':>6s}   steps (baseline, now)")
     for n in names:
         b, c = records[n, "baseline"], records[n, "now"]
         bf, cf, ba, ca = best(b, "first"), best(c, "first"), best(b, "again"), best(c, "again")
         errors = [r["error"] for r in b + c if "error" in r]
-        print(f"{n:8s} {bf:14.3f}s {cf:9.3f}s {bf / cf:6.2f}   {ba:14.3f}s {ca:9.3f}s {ba / ca:6.2f}   "
+        print(f"{n:11s} {bf:14.3f}s {cf:9.3f}s {bf / cf:6.2f}   {ba:14.3f}s {ca:9.3f}s {ba / ca:6.2f}   "
               f"({best(b, 'steps'):.0f}, {best(c, 'steps'):.0f})" + (f"  errors: {errors}" if errors else ""))
     if "gmres" in names and "bdf" in names:
         print(f"now: scipy-bdf / cvode-gmres, compile-free: "
               f"{best(records['bdf', 'now'], 'again') / best(records['gmres', 'now'], 'again'):.1f}x")
+    if "gmres-numba" in names and "bdf" in names:
+        print(f"now: scipy-bdf / cvode-gmres on numba, compile-free: "
+              f"{best(records['bdf', 'now'], 'again') / best(records['gmres-numba', 'now'], 'again'):.1f}x")
     if args.big:
         for side, checkout in sides.items():
             r = run(checkout, BIG, again=False, timeout=1800.0)

@@ -227,10 +227,13 @@ def test_numpy_preconditioner_compiled_loops_equal_lapack(monkeypatch):
     got = pres[True].solve(r, out=np.empty_like(r))
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
     assert pres[True].n_pivoted == 0
+    solve, ro = pres[True].solver(), banded.read_only(r)  # CVODE's callback: rvec read-only, out writable
+    np.testing.assert_array_equal(solve(ro, np.empty_like(r)), got)
     monkeypatch.setattr(banded, "numba_factor", lambda bands, gamma, out=None: (out, False))
     pres[True].factor(0.3)
     assert pres[True].n_pivoted == 1
     np.testing.assert_array_equal(pres[True].solve(r), want)
+    np.testing.assert_array_equal(solve(ro, np.empty_like(r)), want)  # the solver follows the fallback
 
 
 def test_cvode_gmres_on_the_compiled_loops(monkeypatch, fig2_scene):

@@ -102,6 +102,37 @@ def test_the_kernel_handles_read_only_and_strided_states():
     np.testing.assert_array_equal(numba_rhs(model).tendency(fixed), numba_rhs(model).tendency(phi))
 
 
+def test_the_fused_step_and_jacobian_vector_product_repeat_the_kernel_calls_bit_for_bit():
+    """``NumbaRHS.step`` (a Shu-Osher step in one call) and ``difference_quotient`` (cvode-gmres's product)
+    give exactly the numpy expressions around the kernel's tendency; the step's state range is the state's
+    minimum and maximum, NaN where an entry is not finite."""
+    from polyseg_mol.integrators._tvd import SSPRK3
+    from polyseg_mol.integrators.sundials._cvode_linear import difference_quotient
+
+    model = Model.from_scene(_scene("vanalbada", "consistent", "bagnold", True, 0.01, 0.7, "bins", 5, 9))
+    f = numba_rhs(model)
+    assert f.fused
+    phi = next(_states(model, np.random.default_rng(3)))
+    dphi, _ = f.tendency_and_rate(phi)
+    dt, stages = 0.01, np.array([(a, b) for a, b, _ in SSPRK3[1:]])
+    u = phi + dt * dphi
+    for a, b in stages:
+        u = a * phi + b * (u + dt * f.tendency(u))
+    want, want_rate = f.tendency_and_rate(u)
+    out, dout, rate, (lo, hi) = f.step(phi, dphi, dt, stages)
+    np.testing.assert_array_equal(out, u)
+    np.testing.assert_array_equal(dout, want)
+    assert (rate, lo, hi) == (want_rate, u.min(), u.max())
+    bad = phi.copy()
+    bad[2, 1] = np.inf
+    assert all(np.isnan(f.step(bad, dphi, dt, stages[:0])[3]))
+    y, fy, v = phi.reshape(-1), f(phi.reshape(-1)), np.random.default_rng(4).standard_normal(phi.size)
+    for a in (y, fy, v):  # read-only, as CVODE passes them (one compiled signature)
+        a.setflags(write=False)
+    fused, plain = difference_quotient(f), difference_quotient(lambda x, t: f(x))
+    np.testing.assert_array_equal(fused(y, fy, v, 0.0), plain(y, fy, v, 0.0))
+
+
 def test_what_the_kernel_does_not_compute_keeps_numpy(caplog):
     """A manufactured forcing, a term or shear profile defined outside the package: no kernel (a DEBUG
     line says why), ``auto`` stays on numpy, ``"numba"`` is refused naming the option and the reason."""

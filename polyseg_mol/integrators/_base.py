@@ -181,6 +181,10 @@ class Integrator(abc.ABC):
     backend : str
         ``"numpy"``, ``"numba"`` or ``"jax"``: what evaluates the RHS; a method with
         a ``backend`` option sets it in :meth:`start`.
+    state_range : tuple of float or None
+        ``(smallest, largest)`` entry of the state after the last
+        :meth:`advance` (NaN where one is not finite), where the stepper
+        computed them on the way; None makes the loop compute them.
     settings : dict
         Option name -> value of this run (instance attribute).
     run : Run
@@ -197,6 +201,7 @@ class Integrator(abc.ABC):
     compiled: ClassVar[bool] = False
     exact_jacobian: ClassVar[bool] = False
     backend: ClassVar[str] = "numpy"
+    state_range: tuple[float, float] | None = None
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)

@@ -192,15 +192,19 @@ def _callers_errstate(progress):
     return report
 
 
-def _finite_min(y) -> float:
+def _finite_min(y, state_range=None) -> float:
     """The smallest entry of the state ``y``; a :class:`StepFailure` where an entry is NaN or infinite.
 
     Two reductions without temporaries instead of ``isfinite``, ``all`` and
     ``min``: NaN propagates to both the minimum and the maximum, and an
-    infinity of either sign shows in one of them.
+    infinity of either sign shows in one of them.  ``state_range``, where
+    given, is the stepper's ``(min, max)`` of ``y``, computed on the way.
     """
-    y = np.asarray(y)
-    lo, hi = float(y.min()), float(y.max())
+    if state_range is None:
+        y = np.asarray(y)
+        lo, hi = float(y.min()), float(y.max())
+    else:
+        lo, hi = state_range
     if not (math.isfinite(lo) and math.isfinite(hi)):
         raise StepFailure(**NONFINITE)
     return lo
@@ -280,7 +284,7 @@ def _integrate(stepper, phi0, t_eval, t_end, steady_tol, progress, errors) -> Ra
             t_next = targets[0] if targets else t_end
             stats["steps"] += stepper.advance(min(t_next, t_end), max_steps - stats["steps"])
             last_step = stepper.last_step() or last_step
-            lowest = _finite_min(stepper.y)
+            lowest = _finite_min(stepper.y, stepper.state_range)
             if lowest < stats["min_phi"]:
                 stats["min_phi"] = lowest
             if adaptive:

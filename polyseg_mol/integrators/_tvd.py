@@ -54,17 +54,13 @@ def _convex(a, phi, b, u, dt, du):
     return a * phi + b * (u + dt * du)
 
 
-def _numba_stages(run, phi):
-    """The stage arithmetic as compiled loops (the same operations; no temporaries), compiled or loaded
-    from the disk cache on first use in the process as ``"numba stages"``."""
-    from ..model._numba import kernels
-
-    module = kernels()
-    euler, convex = module.euler_stage, module.convex_stage
-    if not (euler.signatures and convex.signatures):
+def _numba_step(run, kernel, phi, dphi, stages):
+    """``kernel.step`` (:meth:`~polyseg_mol.model._numba.NumbaRHS.step`: a whole step in one compiled
+    call), compiled or loaded from the disk cache on first use in the process as ``"numba stages"``."""
+    if not kernel.step_compiled:
         with run.compiling("numba stages"):
-            convex(1.0, phi, 0.5, euler(phi, 0.1, phi), 0.1, phi)
-    return euler, convex
+            kernel.step(phi, dphi, 0.0, stages)
+    return kernel.step
 
 
 class ExplicitTVD(Integrator):
@@ -95,16 +91,20 @@ class ExplicitTVD(Integrator):
 
     def start(self, y0, t_eval, t_end, steady_tol, run):
         self.backend = resolve(self.model, self.settings["backend"])
-        if self.backend == "numba":
-            kernel = numba_function(self.model, run, y0).tendency_and_rate
-            self._evaluate = lambda u, t: kernel(u)
-            self._euler, self._convex = _numba_stages(run, y0.reshape(self.shape))
-        else:
-            self._evaluate = lambda u, t: self.model.tendency_and_rate(u, np, t=t)
-            self._euler, self._convex = _euler, _convex
         self.phi = self.prev_phi = y0.reshape(self.shape).copy()
         self.y = self.phi.reshape(-1)
-        self.dphi, self.rate = self._tendency(self.phi, 0.0)
+        self._step = None
+        if self.backend == "numba":
+            kernel = numba_function(self.model, run, y0)
+            self._evaluate = lambda u, t: kernel.tendency_and_rate(u)
+            self.dphi, self.rate = self._tendency(self.phi, 0.0)
+            if kernel.fused:  # a whole step in one compiled call
+                stages = np.array([(a, b) for a, b, _ in self.stages[1:]], dtype=float).reshape(-1, 2)
+                step = _numba_step(run, kernel, self.phi, self.dphi, stages)
+                self._step = lambda dt: step(self.phi, self.dphi, dt, stages)
+        else:
+            self._evaluate = lambda u, t: self.model.tendency_and_rate(u, np, t=t)
+            self.dphi, self.rate = self._tendency(self.phi, 0.0)
         self.steady = steady_tol is not None
         self.crit = self.crit_old = self._criterion(self.dphi)
         self.check_cost()
@@ -149,13 +149,17 @@ class ExplicitTVD(Integrator):
 
     def advance(self, t_next, budget):
         dt, t_new = self.step_size(t_next)
-        u = self._euler(self.phi, dt, self.dphi)
-        for a, b, c in self.stages[1:]:
-            du, _ = self._tendency(u, self.t + c * dt)
-            u = self._convex(a, self.phi, b, u, dt, du)
+        if self._step is not None:
+            u, self.dphi, self.rate, self.state_range = self._step(dt)
+            self.run.stats["rhs_evals"] += len(self.stages)
+        else:
+            u = _euler(self.phi, dt, self.dphi)
+            for a, b, c in self.stages[1:]:
+                du, _ = self._tendency(u, self.t + c * dt)
+                u = _convex(a, self.phi, b, u, dt, du)
+            self.dphi, self.rate = self._tendency(u, t_new)
         self.prev_phi, self.phi, self.y = self.phi, u, u.reshape(-1)
         self.t_old, self.t = self.t, t_new
-        self.dphi, self.rate = self._tendency(u, t_new)
         self.crit_old, self.crit = self.crit, self._criterion(self.dphi)
         self.check_cost(1)
         return 1

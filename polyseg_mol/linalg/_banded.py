@@ -127,7 +127,7 @@ FACTOR_ROWS = 5  # rows of a factor array: l1, l2, 1/u0, u1, u2
 
 
 @functools.cache
-def _numba_kernels():
+def numba_kernels():
     from . import _banded_numba  # imports numba
 
     return _banded_numba.factor_kernel, _banded_numba.solve_kernel
@@ -142,7 +142,7 @@ def numba_factor(bands, gamma, out=None):
     """
     nz, lanes = bands.shape[1:]
     f = np.empty((nz + 2, FACTOR_ROWS, lanes)) if out is None else _checked(out, (nz + 2, FACTOR_ROWS, lanes), "out")
-    ok = _numba_kernels()[0](np.ascontiguousarray(bands, dtype=float), float(gamma), f, MAX_MULTIPLIER, MIN_PIVOT)
+    ok = numba_kernels()[0](np.ascontiguousarray(bands, dtype=float), float(gamma), f, MAX_MULTIPLIER, MIN_PIVOT)
     return f, bool(ok)
 
 
@@ -160,10 +160,10 @@ def numba_solve(factors, r, w, work=None, out=None):
     n = nz * (lanes - 1)
     work = np.empty((nz + 4, lanes)) if work is None else _checked(work, (nz + 4, lanes), "work")
     out = np.empty(n) if out is None else _checked(out, (n,), "out")
-    r, w = _read_only(r), _read_only(w)
+    r, w = read_only(r), read_only(w)
     if r.shape != (n,) or w.shape != (lanes - 1,):
         raise ValueError(f"r, w: shapes {r.shape}, {w.shape}; the factors need ({n},), ({lanes - 1},)")
-    _numba_kernels()[1](r, w, factors, work, out)
+    numba_kernels()[1](r, w, factors, work, out)
     return out
 
 
@@ -175,7 +175,7 @@ def _checked(a, shape, name):
     return a
 
 
-def _read_only(a):
+def read_only(a):
     """``a`` as a read-only contiguous float64 array: CVODE's right-hand sides are read-only, and one
     argument type means one compiled kernel."""
     a = np.ascontiguousarray(a, dtype=float)

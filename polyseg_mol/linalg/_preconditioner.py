@@ -207,6 +207,24 @@ class SeparablePreconditioner:
         return out
 
 
+    def solver(self):
+        """``solve(rvec, out)``: :meth:`solve` into ``out`` for a caller that passes the same kinds of array
+        every call (CVODE's: ``rvec`` read-only, ``out`` writable, both flat float64 of the state's size),
+        so that the compiled loops are called without checking them again."""
+        if not self.compiled_loops:
+            return lambda rvec, out: self.solve(rvec, out=out)
+        kernel, w, work = banded.numba_kernels()[1], banded.read_only(self._w), self._work
+
+        def solve(rvec, out):
+            if self._pivoted is None:
+                kernel(rvec, w, self._factors, work, out)
+            else:
+                self.solve(rvec, out=out)
+            return out
+
+        return solve
+
+
 def _difference_quotients(model):
     """``(y, seeds) -> J_sep seeds`` by one-sided differences of the numpy decoupled flux.
 

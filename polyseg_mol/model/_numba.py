@@ -110,6 +110,7 @@ class NumbaRHS:
         module = kernels()
         self.parallel = model.n_unknowns >= PARALLEL_FROM_UNKNOWNS and module.numba.config.NUMBA_NUM_THREADS > 1
         self._kernel = module.tendency_parallel if self.parallel else module.tendency
+        self._step, self._dq = module.shu_osher_step, module.difference_quotient
         self._numba = module.numba
 
     @property
@@ -134,10 +135,48 @@ class NumbaRHS:
             vmax = self._kernel(phi, out, *self._args, self._numba.get_num_threads())
         else:
             vmax = self._kernel(phi, out, *self._args)
+        return out, self._rate(vmax)
+
+    def _rate(self, vmax):
         rate = 0.0
         for kind in self._rates:
             rate = rate + (vmax / self.dz if kind == "segregation" else 2.0 * self.D / self.dz**2)
-        return out, rate
+        return rate
+
+    @property
+    def step_compiled(self) -> bool:
+        """Whether :meth:`step`'s kernel is compiled (or loaded from the disk cache) in this process."""
+        return bool(self._step.signatures)
+
+    @property
+    def fused(self) -> bool:
+        """Whether :meth:`step` and :meth:`difference_quotient` serve this model (one thread, a term)."""
+        return not (self.parallel or self.empty)
+
+    @property
+    def difference_quotient_compiled(self) -> bool:
+        """Whether :meth:`difference_quotient`'s kernel is compiled (or loaded from the disk cache)."""
+        return bool(self._dq.signatures)
+
+    def difference_quotient(self, y, fy, v, sigma, out):
+        """``(f(y + sigma v) - fy) / sigma`` into ``out`` (flat float64 arrays, ``out`` writable) on the
+        kernel, the operations of the numpy expressions; only where :attr:`fused`.  The kernel is
+        compiled for each combination of read-only and writable inputs it sees."""
+        self._dq(y, fy, v, sigma, out, *self._args)
+        return out
+
+    def step(self, phi, dphi, dt, stages):
+        """One explicit step in Shu-Osher form on the kernel: ``(phi_new, dphi_new, rate, (lo, hi))``, the
+        arrays new, ``lo`` and ``hi`` the smallest and largest entry of ``phi_new`` (NaN where one is not
+        finite).
+
+        ``phi`` (nz, ns) and its tendency ``dphi`` are C-ordered float arrays; ``stages`` is a float
+        array (n, 2) of the rows ``(a, b)`` after the first forward-Euler stage
+        (:func:`~polyseg_mol.model._numba_kernels.shu_osher_step`).  Only where :attr:`fused`.
+        """
+        out, dout = np.empty(self.shape), np.empty(self.shape)
+        vmax, lo, hi = self._step(phi, dphi, dt, stages, out, dout, *self._args)
+        return out, dout, self._rate(vmax), (lo, hi)
 
     def tendency(self, phi):
         """``dphi/dt`` (nz, ns) of the state ``phi``."""

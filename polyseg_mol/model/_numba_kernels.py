@@ -38,8 +38,8 @@ from ._numba_setup import FLUX_CODES, SHEAR_CODES
 from ._shear import Bagnold
 from ._terms import TINY_FACE_MASS
 
-__all__ = ["BAGNOLD", "CACHE", "CONSISTENT", "_reconstruct", "_split", "convex_stage", "euler_stage", "tendency",
-           "tendency_parallel"]
+__all__ = ["BAGNOLD", "CACHE", "CONSISTENT", "_reconstruct", "_split", "difference_quotient", "shu_osher_step",
+           "tendency", "tendency_parallel"]
 
 CONSISTENT = FLUX_CODES["consistent"]
 BAGNOLD = SHEAR_CODES[Bagnold]
@@ -268,26 +268,63 @@ def tendency_parallel(phi, out, codes, C, D, dz, table, s, w, ws, wr, rho, kappa
     return vmax
 
 
-# -- the explicit schemes' stage arithmetic (polyseg_mol.integrators._tvd) -----------------------------
+# -- the Jacobian-vector product of cvode-gmres (polyseg_mol.integrators.sundials._cvode_linear) ---------
 
 
 @jit
-def euler_stage(phi, dt, dphi):
-    """``phi + dt dphi``, a new array: the numpy expression's operations in its order."""
-    out = np.empty_like(phi)
-    nz, ns = phi.shape
-    for i in range(nz):
-        for j in range(ns):
-            out[i, j] = phi[i, j] + dt * dphi[i, j]
-    return out
+def difference_quotient(y, fy, v, sigma, out, codes, C, D, dz, table, s, w, ws, wr, rho, kappa, order, inverse,
+                        wk0, wk1):
+    """``(f(y + sigma v) - fy) / sigma`` into ``out``, all flat, ``fy`` the tendency of ``y``; the numpy
+    expressions' operations in their order, with the tendency on the kernel, in one call."""
+    ns = s.size
+    nz = y.size // ns
+    u = np.empty(y.size)
+    for k in range(y.size):
+        u[k] = v[k] * sigma + y[k]
+    tendency(u.reshape((nz, ns)), out.reshape((nz, ns)), codes, C, D, dz, table, s, w, ws, wr, rho, kappa, order,
+             inverse, wk0, wk1)
+    for k in range(y.size):
+        out[k] = (out[k] - fy[k]) / sigma
+
+
+# -- one step of the explicit schemes (polyseg_mol.integrators._tvd) -------------------------------------
 
 
 @jit
-def convex_stage(a, phi, b, u, dt, du):
-    """``a phi + b (u + dt du)``, a new array: the numpy expression's operations in its order."""
-    out = np.empty_like(phi)
+def shu_osher_step(phi, dphi, dt, stages, out, dout, codes, C, D, dz, table, s, w, ws, wr, rho, kappa, order,
+                   inverse, wk0, wk1):
+    """One step of an explicit scheme in Shu-Osher form into ``out``, its tendency into ``dout``; returns
+    the largest ``|v|`` of that tendency (as :func:`tendency`) and the smallest and largest entry of
+    ``out`` (both NaN where an entry is not finite).
+
+    The first stage is ``u = phi + dt dphi`` (``dphi`` the tendency of ``phi``); each row ``(a, b)`` of
+    ``stages`` then makes ``u = a phi + b (u + dt L(u))``, the last one into ``out``: the numpy
+    expressions' operations in their order, with the stages' tendencies on the kernel, in one call and
+    without an array per stage.
+    """
     nz, ns = phi.shape
+    n = stages.shape[0]
+    u = out if n == 0 else np.empty_like(phi)
     for i in range(nz):
         for j in range(ns):
-            out[i, j] = a * phi[i, j] + b * (u[i, j] + dt * du[i, j])
-    return out
+            u[i, j] = phi[i, j] + dt * dphi[i, j]
+    if n > 0:
+        du = np.empty_like(phi)
+        for k in range(n):
+            tendency(u, du, codes, C, D, dz, table, s, w, ws, wr, rho, kappa, order, inverse, wk0, wk1)
+            a, b = stages[k, 0], stages[k, 1]
+            target = out if k == n - 1 else u
+            for i in range(nz):
+                for j in range(ns):
+                    target[i, j] = a * phi[i, j] + b * (u[i, j] + dt * du[i, j])
+    lo = hi = out[0, 0]
+    finite = True
+    for i in range(nz):
+        for j in range(ns):
+            x = out[i, j]
+            finite = finite and x - x == 0.0  # False for NaN and either infinity
+            lo = min(lo, x)
+            hi = max(hi, x)
+    if not finite:
+        lo = hi = np.nan
+    return tendency(out, dout, codes, C, D, dz, table, s, w, ws, wr, rho, kappa, order, inverse, wk0, wk1), lo, hi

@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import abc
+import math
 
 import numpy as np
 
@@ -62,22 +63,41 @@ class SparseExact(LinearSolver):
         return dict(linsolver="sparse", sparsity=st.pattern, jacfn=jacfn)
 
 
-def difference_quotient(f):
+def _read_only(a):
+    a = a.view()
+    a.flags.writeable = False
+    return a
+
+
+def difference_quotient(f, run=None, y0=None):
     """``J v ~ (f(y + sigma v, t) - f(y, t)) / sigma`` from ``fy = f(y, t)``: one RHS call.
 
     ``sigma = sqrt(eps) (1 + |y|) / |v|`` (2-norms) perturbs ``y`` by a
     relative ``sqrt(eps)``, which balances truncation and round-off for a
     smooth ``f``.  ``out``, when given, receives the product (no array is
-    made for it); the values are the same either way.
+    made for it); the values are the same either way.  Where ``f`` is the
+    numba kernel's (:class:`~polyseg_mol.model._numba.NumbaRHS`) and serves
+    the model in one thread, the perturbation, the call and the quotient
+    are one compiled call, compiled (or loaded from the disk cache) with
+    ``run`` timing it as ``"numba jvp"`` for CVODE's argument types (its
+    inputs read-only) on ``y0``; the same numbers either way.
     """
+    fused = getattr(f, "fused", False)
+    if fused and run is not None and not f.difference_quotient_compiled:
+        with run.compiling("numba jvp"):
+            ro = _read_only(np.ascontiguousarray(y0, dtype=float))
+            f.difference_quotient(ro, ro, ro, 1.0, np.empty(ro.size))
+
     def jv(y, fy, v, t, out=None):
-        norm_v = np.linalg.norm(v)
+        norm_v = math.sqrt(v.dot(v))  # np.linalg.norm's arithmetic for a flat float vector
         if norm_v == 0.0:
             if out is None:
                 return np.zeros_like(v)
             out[:] = 0.0
             return out
-        sigma = ROOT_EPS * (1.0 + np.linalg.norm(y)) / norm_v
+        sigma = ROOT_EPS * (1.0 + math.sqrt(y.dot(y))) / norm_v
+        if fused:
+            return f.difference_quotient(y, fy, v, sigma, np.empty(v.size) if out is None else out)
         u = np.multiply(v, sigma)
         u += y  # y + sigma v
         out = np.subtract(f(u, t), fy, out=out)
@@ -109,7 +129,7 @@ class PreconditionedGMRES(LinearSolver):
                 run.imported("numba")
                 with run.compiling("banded (numba)"):
                     pre.compile(y0)
-            jv = difference_quotient(rhs_function(model, backend, run, y0))  # the RHS of the run's back end
+            jv = difference_quotient(rhs_function(model, backend, run, y0), run, y0)  # the run's back end's RHS
 
             def jvsolve(t, y, yp, v, Jv):
                 stats["linear_solves"] += 1
@@ -124,8 +144,10 @@ class PreconditionedGMRES(LinearSolver):
             jnew[0] = int(not jok)
             pre.factor(gamma)
 
+        solve = pre.solver()
+
         def psolve(t, y, yp, rvec, zvec, gamma, delta, lr):
-            pre.solve(rvec, out=zvec)
+            solve(rvec, zvec)
 
         return dict(linsolver="gmres", krylov_dim=settings["krylov_dim"],
                     jactimes=sun.cvode.CVODEJacTimes(None, jvsolve),
