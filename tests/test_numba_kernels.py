@@ -123,6 +123,10 @@ def test_the_fused_step_and_jacobian_vector_product_repeat_the_kernel_calls_bit_
     np.testing.assert_array_equal(out, u)
     np.testing.assert_array_equal(dout, want)
     assert (rate, lo, hi) == (want_rate, u.min(), u.max())
+    given, work = dphi.copy(), (np.empty_like(phi), np.empty_like(phi))  # the tendency in place, as tvd does
+    again = f.step(phi, given, dt, stages, np.empty_like(phi), given, work)
+    np.testing.assert_array_equal(again[0], u)
+    np.testing.assert_array_equal(given, want)
     bad = phi.copy()
     bad[2, 1] = np.inf
     assert all(np.isnan(f.step(bad, dphi, dt, stages[:0])[3]))

@@ -101,7 +101,12 @@ class ExplicitTVD(Integrator):
             if kernel.fused:  # a whole step in one compiled call
                 stages = np.array([(a, b) for a, b, _ in self.stages[1:]], dtype=float).reshape(-1, 2)
                 step = _numba_step(run, kernel, self.phi, self.dphi, stages)
-                self._step = lambda dt: step(self.phi, self.dphi, dt, stages)
+                work = (np.empty(self.shape), np.empty(self.shape))
+
+                def fused(dt):  # the new state into the old prev_phi's array, the tendency in place
+                    out = self.prev_phi if self.prev_phi is not self.phi else np.empty(self.shape)
+                    return step(self.phi, self.dphi, dt, stages, out, self.dphi, work)
+                self._step = fused
         else:
             self._evaluate = lambda u, t: self.model.tendency_and_rate(u, np, t=t)
             self.dphi, self.rate = self._tendency(self.phi, 0.0)

@@ -165,17 +165,21 @@ class NumbaRHS:
         self._dq(y, fy, v, sigma, out, *self._args)
         return out
 
-    def step(self, phi, dphi, dt, stages):
-        """One explicit step in Shu-Osher form on the kernel: ``(phi_new, dphi_new, rate, (lo, hi))``, the
-        arrays new, ``lo`` and ``hi`` the smallest and largest entry of ``phi_new`` (NaN where one is not
-        finite).
+    def step(self, phi, dphi, dt, stages, out=None, dout=None, work=None):
+        """One explicit step in Shu-Osher form on the kernel: ``(out, dout, rate, (lo, hi))``, the new
+        state and its tendency, ``lo`` and ``hi`` the smallest and largest entry of the state (NaN where
+        one is not finite).
 
         ``phi`` (nz, ns) and its tendency ``dphi`` are C-ordered float arrays; ``stages`` is a float
         array (n, 2) of the rows ``(a, b)`` after the first forward-Euler stage
-        (:func:`~polyseg_mol.model._numba_kernels.shu_osher_step`).  Only where :attr:`fused`.
+        (:func:`~polyseg_mol.model._numba_kernels.shu_osher_step`).  ``out``, ``dout`` and the pair of
+        ``work`` arrays, of the state's shape, are made where not given; ``dout`` may be ``dphi``, which
+        is then overwritten.  Only where :attr:`fused`.
         """
-        out, dout = np.empty(self.shape), np.empty(self.shape)
-        vmax, lo, hi = self._step(phi, dphi, dt, stages, out, dout, *self._args)
+        out = np.empty(self.shape) if out is None else out
+        dout = np.empty(self.shape) if dout is None else dout
+        u, du = (np.empty(self.shape), np.empty(self.shape)) if work is None else work
+        vmax, lo, hi = self._step(phi, dphi, dt, stages, out, dout, u, du, *self._args)
         return out, dout, self._rate(vmax), (lo, hi)
 
     def tendency(self, phi):

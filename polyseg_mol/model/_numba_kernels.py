@@ -291,32 +291,31 @@ def difference_quotient(y, fy, v, sigma, out, codes, C, D, dz, table, s, w, ws, 
 
 
 @jit
-def shu_osher_step(phi, dphi, dt, stages, out, dout, codes, C, D, dz, table, s, w, ws, wr, rho, kappa, order,
-                   inverse, wk0, wk1):
+def shu_osher_step(phi, dphi, dt, stages, out, dout, u, du, codes, C, D, dz, table, s, w, ws, wr, rho, kappa,
+                   order, inverse, wk0, wk1):
     """One step of an explicit scheme in Shu-Osher form into ``out``, its tendency into ``dout``; returns
     the largest ``|v|`` of that tendency (as :func:`tendency`) and the smallest and largest entry of
     ``out`` (both NaN where an entry is not finite).
 
     The first stage is ``u = phi + dt dphi`` (``dphi`` the tendency of ``phi``); each row ``(a, b)`` of
     ``stages`` then makes ``u = a phi + b (u + dt L(u))``, the last one into ``out``: the numpy
-    expressions' operations in their order, with the stages' tendencies on the kernel, in one call and
-    without an array per stage.
+    expressions' operations in their order, with the stages' tendencies on the kernel, in one call.
+    ``u`` and ``du`` are work arrays of the state's shape; ``dout`` may be ``dphi`` (read before it is
+    written), ``out`` none of the others.
     """
     nz, ns = phi.shape
     n = stages.shape[0]
-    u = out if n == 0 else np.empty_like(phi)
+    first = out if n == 0 else u
     for i in range(nz):
         for j in range(ns):
-            u[i, j] = phi[i, j] + dt * dphi[i, j]
-    if n > 0:
-        du = np.empty_like(phi)
-        for k in range(n):
-            tendency(u, du, codes, C, D, dz, table, s, w, ws, wr, rho, kappa, order, inverse, wk0, wk1)
-            a, b = stages[k, 0], stages[k, 1]
-            target = out if k == n - 1 else u
-            for i in range(nz):
-                for j in range(ns):
-                    target[i, j] = a * phi[i, j] + b * (u[i, j] + dt * du[i, j])
+            first[i, j] = phi[i, j] + dt * dphi[i, j]
+    for k in range(n):
+        tendency(u, du, codes, C, D, dz, table, s, w, ws, wr, rho, kappa, order, inverse, wk0, wk1)
+        a, b = stages[k, 0], stages[k, 1]
+        target = out if k == n - 1 else u
+        for i in range(nz):
+            for j in range(ns):
+                target[i, j] = a * phi[i, j] + b * (u[i, j] + dt * du[i, j])
     lo = hi = out[0, 0]
     finite = True
     for i in range(nz):
