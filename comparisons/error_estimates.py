@@ -112,18 +112,25 @@ def failed(rows, part, scene_name, method, options, exc):
           f"{str(exc).splitlines()[0][:100]}", flush=True)
 
 
+def attempt(rows, part, scene_name, scene, method, options):
+    """The run, or None with the failure recorded."""
+    try:
+        return solve(scene, method, options)
+    except (pm.SolverError, ValueError) as exc:
+        failed(rows, part, scene_name, method, options, exc)
+        return None
+
+
 def part_a(rows):
     """Every exact reference in the max norm; the Riemann fan also in L1 (its max-norm error at the fan's
     kinks falls too slowly with the grid for an estimate from coarser grids, which then gives no number)."""
-    cases = [(name, scene, reference, "max") for name, (scene, reference) in exact_scenes().items()]
-    cases += [(f"{name} (L1)", scene, reference, "l1") for name, (scene, reference) in exact_scenes().items()
-              if name == "riemann fan"]
+    references = exact_scenes()
+    cases = [(name, scene, reference, "max") for name, (scene, reference) in references.items()]
+    cases.append(("riemann fan (L1)", *references["riemann fan"], "l1"))
     for name, scene, reference, norm in cases:
         for method, options in SETTINGS:
-            try:
-                r = solve(scene, method, options)
-            except (pm.SolverError, ValueError) as exc:
-                failed(rows, "a", name, method, options, exc)
+            r = attempt(rows, "a", name, scene, method, options)
+            if r is None:
                 continue
             r = pm.estimate_error(r, norm=norm)
             true, mark = true_error(reference, r, norm)
@@ -136,16 +143,12 @@ def part_b(rows):
         t_end = t_end or EXTREME_T_END
         scene = scenes[name].replace(t_end=t_end, outputs=[0.0, t_end / 2, t_end])
         begin = time.perf_counter()
-        try:
-            ref = solve(scene, *REFERENCE)
-        except (pm.SolverError, ValueError) as exc:
-            failed(rows, "b", name, REFERENCE[0], REFERENCE[1], exc)
+        ref = attempt(rows, "b", name, scene, *REFERENCE)
+        if ref is None:
             continue
         for method, options in SETTINGS:
-            try:
-                r = solve(scene, method, options)
-            except (pm.SolverError, ValueError) as exc:
-                failed(rows, "b", name, method, options, exc)
+            r = attempt(rows, "b", name, scene, method, options)
+            if r is None:
                 continue
             r = pm.estimate_error(r, parts=("time",))
             true = largest_norm(r.phi - ref.phi, r.weights, r.model.grid.dz, "max")

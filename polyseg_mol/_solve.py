@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from . import accuracy
 from ._result import Result
 from ._run import check_positive, check_scene, run
 
@@ -87,24 +88,17 @@ def solve(scene, method: str | None = None, t_eval=None, rtol=None, atol=None, *
         The integrator could not reach the end time.
     """
     parts = _estimate_parts(estimate_error)
-    if error is None and method is None:
-        method = "tvd"
-    if error is not None or space or method == "auto":
-        from . import accuracy
-
-        if error is not None:
-            result = accuracy.solve_to_error(scene, check_positive("error", error), space=space, method=method,
-                                             t_eval=t_eval, steady_tol=steady_tol, progress=progress,
-                                             rtol=rtol, atol=atol, options=options)
-        elif space:
-            raise ValueError("space: chooses the grid for a requested error; give error= with it")
-        else:
-            result = accuracy.solve_auto(scene, t_eval, rtol, atol, steady_tol, progress, options)
+    if space and error is None:
+        raise ValueError("space: chooses the grid for a requested error; give error= with it")
+    if error is not None:
+        result = accuracy.solve_to_error(scene, check_positive("error", error), space=space, method=method,
+                                         t_eval=t_eval, steady_tol=steady_tol, progress=progress,
+                                         rtol=rtol, atol=atol, options=options)
+    elif method == "auto":
+        result = accuracy.solve_auto(scene, t_eval, rtol, atol, steady_tol, progress, options)
     else:
-        result = run(scene, method, t_eval, rtol, atol, steady_tol, progress, options)
+        result = run(scene, method or "tvd", t_eval, rtol, atol, steady_tol, progress, options)
     if parts and result.error_estimate is None:
-        from . import accuracy
-
         result = accuracy.estimate_error(result, parts=parts)
     if steady_tol is not None and result.t_steady is None:
         _not_reached("solve", result.options["steady_tol"], *_closest(result),
