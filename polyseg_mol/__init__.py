@@ -25,7 +25,8 @@ logging.getLogger(__name__).addHandler(logging.NullHandler())
 __all__ = ["LIMITERS", "METHODS", "Attempt", "ErrorEstimate", "EstimatePart", "Grid", "Layer", "MethodChoice",
            "Model", "Progress", "Result", "Scene", "SceneError", "SizeClasses", "SolverError", "SteadyStateNotReached",
            "accuracy", "builtin_scenes", "cache", "estimate_error", "exact", "load", "reductions",
-           "segregation_time", "solve", "studies", "sweep", "convergence", "work_precision", "stability"]
+           "segregation_time", "solve", "studies", "sweep", "calibration", "sensitivity", "Sensitivity", "fit", "Fit",
+           "solve_batch", "convergence", "work_precision", "stability"]
 
 __getattr__, __dir__ = lazy(__name__, {
     "Result": "._result", "load": "._result",
@@ -38,19 +39,22 @@ __getattr__, __dir__ = lazy(__name__, {
     "LIMITERS": ".model", "Grid": ".model", "Model": ".model", "SizeClasses": ".model",
     "Layer": ".problem", "Scene": ".problem", "builtin_scenes": ".problem",
     "convergence": ".studies", "stability": ".studies", "sweep": ".studies", "work_precision": ".studies",
-}, modules={"accuracy": ".accuracy", "cache": ".cache", "exact": ".exact", "reductions": ".reductions",
+    "solve_batch": ".studies",
+    "Fit": ".calibration", "Sensitivity": ".calibration", "fit": ".calibration", "sensitivity": ".calibration",
+}, modules={"accuracy": ".accuracy", "calibration": ".calibration", "cache": ".cache", "exact": ".exact", "reductions": ".reductions",
             "studies": ".studies", "plotting": ".io.plotting"})
 
 if TYPE_CHECKING:
-    from . import accuracy, cache, exact, reductions, studies
+    from . import accuracy, cache, calibration, exact, reductions, studies
     from ._records import Attempt, ErrorEstimate, EstimatePart, MethodChoice
     from ._result import Result, load
     from ._solve import SteadyStateNotReached, segregation_time, solve
     from .accuracy import estimate_error
+    from .calibration import Fit, Sensitivity, fit, sensitivity
     from .errors import SceneError, SolverError
     from .integrators import METHODS
     from .io import plotting  # noqa: F401 -- not in __all__: a star import loads no matplotlib
     from .io._progress import Progress
     from .model import LIMITERS, Grid, Model, SizeClasses
     from .problem import Layer, Scene, builtin_scenes
-    from .studies import convergence, stability, sweep, work_precision
+    from .studies import convergence, solve_batch, stability, sweep, work_precision
