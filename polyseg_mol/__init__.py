@@ -41,8 +41,8 @@ __getattr__, __dir__ = lazy(__name__, {
     "convergence": ".studies", "stability": ".studies", "sweep": ".studies", "work_precision": ".studies",
     "solve_batch": ".studies",
     "Fit": ".calibration", "Sensitivity": ".calibration", "fit": ".calibration", "sensitivity": ".calibration",
-}, modules={"accuracy": ".accuracy", "calibration": ".calibration", "cache": ".cache", "exact": ".exact", "reductions": ".reductions",
-            "studies": ".studies", "plotting": ".io.plotting"})
+}, modules={"accuracy": ".accuracy", "calibration": ".calibration", "cache": ".cache", "exact": ".exact",
+            "reductions": ".reductions", "studies": ".studies", "plotting": ".io.plotting"})
 
 if TYPE_CHECKING:
     from . import accuracy, cache, calibration, exact, reductions, studies

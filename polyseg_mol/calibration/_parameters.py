@@ -136,8 +136,8 @@ def with_values(scene: Scene, params, values) -> Scene:
     try:
         return scene.replace(**changes)
     except SceneError as exc:
-        raise ValueError(f"params: the values {dict(zip((p.name for p in params), values))} give no valid "
-                         f"scene: {exc}") from None
+        shown = {p.name: float(v) for p, v in zip(params, values, strict=True)}
+        raise ValueError(f"params: the values {shown} give no valid scene: {exc}") from None
 
 
 @dataclass(frozen=True)

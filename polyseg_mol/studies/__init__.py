@@ -22,10 +22,10 @@ __getattr__, __dir__ = lazy(__name__, {
 })
 
 if TYPE_CHECKING:
+    from ._batch import solve_batch
     from ._convergence import Convergence, convergence
     from ._protocol import Study
     from ._stability import StabilityMap, cfl_limits, extreme_scenes, stability
-    from ._batch import solve_batch
     from ._sweep import sweep
     from ._work_precision import WorkPrecision, work_precision
     from ._worker import QUANTITIES, STATUSES
