@@ -1,7 +1,7 @@
 """The ``polyseg`` command line (also ``python -m polyseg_mol``).
 
 Subcommands: ``run``, ``scenes``, ``methods``, ``plot`` and ``cache`` here,
-the studies in :mod:`._studies`; see ``docs/cli.md``.  Exit codes: 0
+the studies in :mod:`._studies`, ``fit`` in :mod:`._fit`; see ``docs/cli.md``.  Exit codes: 0
 success, 1 the solver failed, 2 bad input (one line ``polyseg: error: ...``
 on stderr, nothing written), 130 interrupted.
 """
@@ -17,7 +17,7 @@ from .._solve import solve
 from ..errors import SceneError, SolverError
 from ..io._progress import TimeBar
 from ..problem._scene import Scene, builtin_scenes
-from . import _studies
+from . import _fit, _studies
 from ._common import accuracy_settings, add_scene_arguments, figure_file, output_file, scene_from
 from ._signals import Terminated, interruptible, on_sigterm, terminate
 
@@ -64,6 +64,7 @@ def _build_parser() -> argparse.ArgumentParser:
     cache.add_argument("--cache-dir", metavar="DIR", help="directory of the compiled-program cache")
     cache.add_argument("--no-cache", action="store_true", help="neither read nor write compiled programs")
     _studies.add_parsers(sub)
+    _fit.add_parser(sub)
 
     sub.add_parser("scenes", help="list the built-in scenes", description="List the built-in scenes.")
     sub.add_parser("methods", help="list the integration methods",
@@ -220,7 +221,8 @@ def _cmd_cache(args) -> int:
 
 
 _COMMANDS = {"run": _cmd_run, "scenes": _cmd_scenes, "methods": _cmd_methods, "plot": _cmd_plot,
-             "cache": _cmd_cache, **_studies.COMMANDS}
+             "cache": _cmd_cache, "fit": _fit.cmd_fit,
+             **_studies.COMMANDS}
 
 
 def _one_line(exc) -> str:
