@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 from ..errors import SolverError
-from ..integrators._tvd import EULER, SSPRK2, SSPRK3
+from ..integrators._tvd import CFL, EULER, SSPRK2, SSPRK3
 from ..integrators._tvd_jax import TvdSsprk3Jax
 from ..integrators._tvd_program import EXPLICIT_COST, NONFINITE, OK, TOO_MANY_STEPS, whole_run
 from ..model._jax import jax_modules
@@ -79,7 +79,7 @@ def integrate(problem, scheme, t_eval, settings) -> Trajectory:
     t_eval : ndarray
         Output times, increasing, from 0 or later; the run ends at the last.
     settings : dict
-        ``{"cfl": float}``.
+        ``{"cfl": float}``, in (0, 1] as for the schemes' runs.
 
     Returns
     -------
@@ -88,10 +88,13 @@ def integrate(problem, scheme, t_eval, settings) -> Trajectory:
 
     Raises
     ------
+    ValueError
+        For a ``cfl`` outside (0, 1].
     SolverError
         If the state becomes non-finite, or the run needs more than the compiled schemes' step budget.
     """
     start = time.perf_counter()
+    cfl = CFL.validate(settings["cfl"], scheme)  # the schemes' own bound: TVD up to cfl = 1
     jax, jnp = jax_modules()
     t_eval = np.asarray(t_eval, dtype=float)
     cache, key, build = _program(problem, scheme, t_eval.size)
@@ -103,7 +106,7 @@ def integrate(problem, scheme, t_eval, settings) -> Trajectory:
     separated = Model.from_scene(problem.scene).separated_rate()
     dp = jax.tree.map(lambda *leaves: np.stack(leaves), *problem.dp)
     out, dphi = program(problem.p, problem.y0, dp, problem.dy0, t_eval, float(t_eval[-1]),
-                        float(settings["cfl"]), MAX_STEPS, separated)
+                        cfl, MAX_STEPS, separated)
     out, dphi = jax.device_get((out, dphi))
     steps, status = int(out["steps"]), int(out["status"])
     stats = {"steps": steps, "rhs_evals": len(STAGES[scheme]) * steps + 1,

@@ -156,6 +156,10 @@ def _prepare(point, quantities) -> dict:
 
 
 def _check_one_skeleton(names, points, runs) -> None:
+    methods = list(dict.fromkeys(p.method for p in points))
+    if len(methods) > 1:
+        raise ValueError(f"method: one compiled program runs one scheme; the points have {', '.join(methods)}: "
+                         "call solve_batch once per method")
     first = runs[0]
     for point, run in zip(points, runs, strict=True):
         if run["model"].skeleton == first["model"].skeleton and run["t_eval"].size == first["t_eval"].size:
