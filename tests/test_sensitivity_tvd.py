@@ -10,7 +10,8 @@ import polyseg_mol as pm
 from polyseg_mol.calibration import _tvd_ad
 from polyseg_mol.calibration._parameters import parse, problem_of, with_values
 
-FIG2 = pm.Scene.builtin("paper-fig2").replace(t_end=1.0, outputs=(0.0, 0.5, 1.0))
+# the paper scene's physics on a coarser grid: the compilation's time grows with the classes
+FIG2 = pm.Scene.builtin("paper-fig2").replace(nz=10, ns=3, t_end=1.0, outputs=(0.0, 0.5, 1.0))
 FIG4B = pm.Scene.builtin("fig4b").replace(nz=10, t_end=1.0, outputs=(0.0, 0.5, 1.0))
 CFL = 1.0  # pm.sensitivity's default for the TVD schemes
 REL = 1e-6  # agreement asked of derivatives against central differences (relative to the largest)
@@ -67,8 +68,8 @@ def test_failures_are_solver_errors_naming_the_scheme(fig2, monkeypatch):
     bad = dataclasses.replace(problem, y0=np.full_like(problem.y0, np.nan))
     with pytest.raises(pm.SolverError, match="'tvd-ssprk3' failed .*NaN or infinite"):
         _tvd_ad.integrate(bad, "tvd-ssprk3", t_eval, {"cfl": CFL})
-    monkeypatch.setattr(_tvd_ad, "MAX_STEPS", 5)
-    with pytest.raises(pm.SolverError, match=r"more than max_steps steps .*\(max_steps = 5\)"):
+    monkeypatch.setattr(_tvd_ad, "MAX_STEPS", 1)  # the run takes more (test above)
+    with pytest.raises(pm.SolverError, match=r"more than max_steps steps .*\(max_steps = 1\)"):
         _tvd_ad.integrate(problem, "tvd-ssprk3", t_eval, {"cfl": CFL})
     with pytest.raises(ValueError, match="option 'cfl' of method 'tvd-ssprk3': must be a number in"):
         pm.sensitivity(FIG2, ("C", "D", "s_min"), method="tvd-ssprk3", cfl=1.5)
