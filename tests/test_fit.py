@@ -13,17 +13,18 @@ import pytest
 import polyseg_mol as pm
 from polyseg_mol.calibration import _profile
 from polyseg_mol.calibration._data import read
-from polyseg_mol.calibration._fit import Fit
+from polyseg_mol.calibration._fit import Fit, _identify
 
 SIGMA = 1e-3
 BASE = pm.Scene.builtin("paper-fig2").replace(t_end=1.0, outputs=(0.0, 1.0))
 TIMES = (0.5, 1.0)
-FIT = {"method": "tvd"}  # the compiled TVD loop's derivatives: the cheapest exact Jacobian on this scene
+CFL = 0.4
+FIT = {"method": "tvd", "cfl": CFL}  # the compiled TVD loop's derivatives: the cheapest exact Jacobian here
 
 
-def table(scene, times=TIMES, sigma=SIGMA, seed=0, method="tvd", **solve):
-    """Volume fractions ``phi_j w_j`` of ``scene``'s run at ``times`` on its cell centres, noise ``sigma``."""
-    run = pm.solve(scene, method=method, t_eval=times, **solve)
+def table(scene, times=TIMES, sigma=SIGMA, seed=0):
+    """Volume fractions ``phi_j w_j`` of ``scene``'s numpy TVD run at ``times`` on its cell centres, noise ``sigma``."""
+    run = pm.solve(scene, method="tvd", t_eval=times, cfl=CFL)
     model = pm.Model.from_scene(scene)
     t, z, s = np.meshgrid(run.t, model.grid.centres, model.sizes.s, indexing="ij")
     phi = (run.phi * model.sizes.w).ravel()
@@ -98,6 +99,21 @@ def test_D_at_zero_is_reported_at_its_bound_with_a_one_sided_interval():
     assert f.stats["profile"]["refits"] > 0
 
 
+def test_collinear_and_zero_columns_are_not_identifiable():
+    rng = np.random.default_rng(5)
+    a, b = rng.normal(size=(2, 50))
+    rank, singular, null = _identify(np.stack([a, b, -2e3 * a], axis=1))  # units do not matter: 3rd = -2000 x 1st
+    assert rank == 2 and null.tolist() == [True, False, True] and singular[-1] < 1e-12 * singular[0]
+    rank, _, null = _identify(np.stack([a, np.zeros(50)], axis=1))
+    assert rank == 1 and null.tolist() == [False, True]
+    rank, singular, null = _identify(np.stack([a, b + 1e-3 * a], axis=1))
+    assert rank == 2 and not null.any()
+    # unit columns: the condition number is that of the two directions, whatever the columns' lengths
+    assert singular[0] / singular[-1] == pytest.approx(np.linalg.cond(np.stack([a / np.linalg.norm(a), (
+        b + 1e-3 * a) / np.linalg.norm(b + 1e-3 * a)], axis=1)), rel=1e-10)
+
+
+@pytest.mark.slow
 def test_data_at_t0_identify_nothing():
     # phi(0) does not depend on C or D: the weighted Jacobian is zero
     f = pm.fit(BASE, table(BASE, times=(0.0,), sigma=0.0), ("C", "D"), convention="fraction", **FIT)
@@ -187,3 +203,72 @@ def test_an_xarray_dataset_is_read_like_its_table():
     ds.attrs["convention"] = "density"
     obs = read(ds, (BASE,))
     assert obs.convention == "density" and obs.observed.tolist() == [0.1, 0.1] and len(obs.table) == 2
+
+
+# -- slow: other engines, quantities and identifiability cases ------------------------------------------------
+
+BI = pm.Scene(name="bi", nz=10, sizes=(0.5, 1.0), mixture="uniform", C=0.2, D=0.01, t_end=1.0, outputs=(0.0, 1.0))
+
+
+@pytest.mark.slow
+def test_cvode_sensitivities_recover_C_and_D():
+    truth = BI.replace(C=0.3, D=0.006)
+    run = pm.solve(truth, method="cvode", t_eval=TIMES, rtol=1e-10, atol=1e-12)
+    t, z, s = np.meshgrid(run.t, run.z, run.s, indexing="ij")
+    phi = run.phi.ravel() + np.random.default_rng(2).normal(0.0, SIGMA, run.phi.size)
+    frame = pd.DataFrame({"t": t.ravel(), "z": z.ravel(), "size": s.ravel(), "phi": phi, "sigma": SIGMA})
+    f = pm.fit(BI, frame, ("C", "D"), rtol=1e-6, atol=1e-8)  # discrete sizes: no convention needed
+    assert f.success and f.method == "cvode" and f.result.method == "cvode"
+    for name, value in (("C", 0.3), ("D", 0.006)):
+        assert abs(f.estimates[name] - value) < 4 * f.stderr[name]
+
+
+@pytest.mark.slow
+def test_a_common_scale_of_the_densities_is_not_identifiable():
+    # the velocity reads rho_j / rhobar only: scaling every density leaves the run unchanged
+    scene = BI.replace(density=(1.0, 1.5))
+    run = pm.solve(scene.replace(C=0.3), method="tvd", t_eval=TIMES, cfl=CFL)
+    t, z, s = np.meshgrid(run.t, run.z, run.s, indexing="ij")
+    frame = pd.DataFrame({"t": t.ravel(), "z": z.ravel(), "size": s.ravel(), "phi": run.phi.ravel(), "sigma": SIGMA})
+    f = pm.fit(scene, frame, ("C", "density[0]", "density[1]"), **FIT)
+    assert f.rank == 2 and f.condition > 1e8
+    assert f.identifiable == {"C": True, "density[0]": False, "density[1]": False}
+    assert f.stderr["C"] is not None and f.stderr["density[0]"] is None and f.stderr["density[1]"] is None
+    assert f.estimates["C"] == pytest.approx(0.3, rel=1e-6)
+    assert f.intervals["density[1]"] == (0.0, math.inf) and f.interval_kind["density[1]"] == "bounds"
+
+
+@pytest.mark.slow
+def test_profile_intervals_agree_with_wald_where_the_model_is_nearly_linear():
+    wald = recovered()
+    f = pm.fit(BASE, wald.residuals[["t", "z", "size", "phi", "sigma"]], ("C", "D"), convention="fraction",
+               profile=True, **FIT)
+    assert f.interval_kind == {"C": "profile", "D": "profile"}
+    for name in ("C", "D"):
+        (lo, hi), (wlo, whi) = f.intervals[name], wald.intervals[name]
+        assert lo < f.estimates[name] < hi
+        assert abs(lo - wlo) < 0.05 * (whi - wlo) and abs(hi - whi) < 0.05 * (whi - wlo)
+    assert f.stats["profile"]["refits"] >= 8 and f.stats["profile"]["solves"] > 0
+
+
+@pytest.mark.slow
+def test_sbar_profiles_recover_C_and_D():
+    run = pm.solve(BASE.replace(C=0.3, D=0.004), method="tvd", t_eval=TIMES, cfl=CFL)
+    t, z = np.meshgrid(run.t, run.z, indexing="ij")
+    sbar = run.sbar.ravel() + np.random.default_rng(4).normal(0.0, SIGMA, t.size)
+    frame = pd.DataFrame({"t": t.ravel(), "z": z.ravel(), "sbar": sbar, "sigma": SIGMA})
+    f = pm.fit(BASE, frame, ("C", "D"), **FIT)
+    assert f.quantity == "sbar"
+    for name, value in (("C", 0.3), ("D", 0.004)):
+        assert abs(f.estimates[name] - value) < 4 * f.stderr[name]
+
+
+@pytest.mark.slow
+def test_segregation_times_of_two_mixtures_fit_their_shared_C():
+    scenes = [BI.replace(mixture="fractions", fractions=f, t_end=30.0, outputs=None) for f in ((0.3, 0.7), (0.7, 0.3))]
+    times = [pm.segregation_time(s.replace(C=0.3), method="tvd", cfl=CFL) for s in scenes]  # the numpy loop's
+    frame = pd.DataFrame({"scene": [0, 1], "segregation_time": times, "sigma": [0.05, 0.05]})
+    f = pm.fit(scenes, frame, "C", **FIT)
+    assert f.estimates["C"] == pytest.approx(0.3, rel=1e-5) and f.dof == 1
+    assert isinstance(f.scene, tuple) and len(f.result) == 2
+    np.testing.assert_allclose([r.t_steady for r in f.result], times, rtol=1e-3)
