@@ -15,14 +15,29 @@ key that includes ``P``: one compilation per skeleton and number of
 parameters.
 
 The augmented state is interleaved per unknown, ``[y_i, S_1i, .., S_Pi]``
-for each ``i``, so that its Jacobian stays banded: with ``b`` the state
-Jacobian's half-bandwidth, row ``(i, k)`` reads ``(l, 0)`` and ``(l, k)``
-for ``|i - l| <= b`` only, which gives a lower bandwidth ``b (P + 1) + P``
-and an upper one ``b (P + 1)``.  CVODE's Newton iteration uses SUNDIALS'
-banded difference-quotient Jacobian of the augmented system (the
-"simultaneous corrector"), and its error test covers the sensitivities with
-the same ``rtol``/``atol`` as the state, so they converge to the derivatives
-of the continuous-in-time solution as the tolerances fall.
+for each ``i``, so that its Jacobian keeps the state's locality: row
+``(i, k)`` reads ``(l, 0)`` (``d(f_y S_k + f_p dp_k)/dy``) and ``(l, k)``
+(``f_y`` itself) only for the unknowns ``l`` that row ``i`` of the state's
+Jacobian reads.  CVODE's Newton iteration solves the augmented systems
+``(I - gamma F_Y) x = r`` together (the "simultaneous corrector"), by one
+of :data:`LINEAR_SOLVERS`:
+
+- ``"gmres"`` (default): GMRES with SUNDIALS' difference-quotient products
+  ``F_Y v`` (one augmented evaluation each), preconditioned by
+  ``I - gamma J`` on every slot, ``J`` the state's Jacobian by coloured
+  difference quotients (:func:`polyseg_mol.linalg._jacobian.structure`),
+  factorised by SuperLU.  Since ``F_Y`` is ``J`` on the diagonal blocks and
+  its only other blocks (the ``y`` columns of the sensitivity rows) lie
+  below them, the preconditioned operator is the identity plus a nilpotent
+  part of order 2, so GMRES needs about two iterations.
+- ``"band-dq"``: SUNDIALS' banded difference-quotient Jacobian of the
+  augmented system, lower and upper bandwidths ``b (P + 1) + P`` and
+  ``b (P + 1)`` for the state's half-bandwidth ``b``: simple, and costly
+  (``(P + 1) (2 b + 1) + P`` evaluations per Jacobian).
+
+The error test covers the sensitivities with the same ``rtol``/``atol`` as
+the state, so they converge to the derivatives of the continuous-in-time
+solution as the tolerances fall.
 
 The solver is stepped one internal step at a time toward the scene's
 ``t_end`` without a stop time, and each output is interpolated inside the
@@ -40,13 +55,17 @@ import numpy as np
 
 from ..errors import SolverError
 from ..integrators._failures import BACKEND_ERRORS, NONFINITE, backend_failure
-from ..integrators.sundials._common import SUGGESTIONS
-from ..linalg._jacobian import half_bandwidth
+from ..integrators.sundials._common import SUGGESTIONS, build_quietly
+from ..linalg._jacobian import half_bandwidth, structure
+from ..linalg._preconditioner import ROOT_EPS
 from ..model._jax import jax_modules
 from ._sensitivity import Trajectory
 
 METHOD = "cvode"
 PROGRAM = "forward-sensitivity"
+#: how CVODE solves the augmented Newton systems (the module docstring)
+LINEAR_SOLVERS = ("gmres", "band-dq")
+KRYLOV_DIM = 5
 MAX_STEPS = 1_000_000
 
 
@@ -57,6 +76,7 @@ def bandwidths(model, n_params: int) -> tuple[int, int]:
 
 
 def _build(model, n_params: int):
+    """The jitted augmented right-hand side ``F(p, dp, Y)``."""
     jax, jnp = jax_modules()
     width = n_params + 1
 
@@ -72,22 +92,29 @@ def _build(model, n_params: int):
     return jax.jit(augmented)
 
 
-def program(problem):
-    """The jitted augmented right-hand side ``F(p, dp, Y)`` of ``problem`` (``dp`` stacked, leading axis P).
+def augmented_rhs(problem, stats: dict | None = None):
+    """``F(Y)``: the augmented right-hand side of ``problem`` on a flat interleaved state, as numpy.
 
-    Returns
-    -------
-    fn : callable
-        The program of the model's skeleton and ``P``.
-    args : tuple
-        ``(p, dp)`` of ``problem`` as JAX arrays.
+    The jitted program (of the model's skeleton and ``P``, the parameters and their tangents as its
+    arguments) is compiled on its first call for the skeleton; importing JAX and that compilation
+    are added to ``stats["compile_time"]`` where ``stats`` is given.
     """
+    since = time.perf_counter()
     jax, jnp = jax_modules()
     n_params = len(problem.params)
-    fn = problem.model.shape_programs.get((PROGRAM, n_params), lambda: _build(problem.model, n_params))
+    shape_programs = problem.model.shape_programs
+    fn = shape_programs.get((PROGRAM, n_params), lambda: _build(problem.model, n_params))
     p = jax.tree.map(jnp.asarray, problem.p)
     dps = jax.tree.map(lambda *leaves: jnp.stack([jnp.asarray(a) for a in leaves]), *problem.dp)
-    return fn, (p, dps)
+
+    def F(Y):
+        return np.asarray(fn(p, dps, Y))
+
+    if shape_programs.first_use((PROGRAM, n_params, "called")):
+        F(interleave(problem.y0, problem.dy0))
+        if stats is not None:
+            stats["compile_time"] += time.perf_counter() - since
+    return F
 
 
 def interleave(y, s) -> np.ndarray:
@@ -117,13 +144,14 @@ def integrate(problem, scheme: str, t_eval, settings: dict) -> Trajectory:
         Increasing output times in ``[0, t_end]``.
     settings : dict
         ``rtol`` and ``atol``, applied to the state and the sensitivities alike; optionally
+        ``linear_solver`` (``"gmres"``, default, or ``"band-dq"``: see the module docstring) and
         ``max_steps`` (internal steps over the run, default 1 000 000).
 
     Returns
     -------
     Trajectory
-        Its stats: ``steps``, ``rhs_evals`` (of the augmented right-hand side, the Jacobian's
-        difference quotients included), ``jac_evals``, ``wall_time`` (without ``compile_time``),
+        Its stats: ``steps``, ``rhs_evals`` (of the augmented right-hand side, the difference
+        quotients of products and Jacobians included), ``jac_evals``, ``wall_time`` (without ``compile_time``),
         ``compile_time`` (importing JAX and compiling the program, the first time).
 
     Raises
@@ -140,15 +168,13 @@ def integrate(problem, scheme: str, t_eval, settings: dict) -> Trajectory:
     n_params = len(problem.params)
     stats = {"steps": 0, "rhs_evals": 0, "jac_evals": 0, "wall_time": 0.0, "compile_time": 0.0}
     Y0 = interleave(problem.y0, problem.dy0)
-    compile_start = time.perf_counter()
-    fn, args = program(problem)
-    stats["compile_time"] = _first_call(problem, fn, args, Y0, compile_start)
+    F = augmented_rhs(problem, stats)
 
     def rhsfn(t, Y, Yp):
         stats["rhs_evals"] += 1
-        Yp[:] = np.asarray(fn(*args, Y))
+        Yp[:] = F(Y)
 
-    lband, uband = bandwidths(problem.model, n_params)
+    linear = _linear_solver(problem, settings.get("linear_solver", LINEAR_SOLVERS[0]), F, stats)
     max_steps = int(settings.get("max_steps", MAX_STEPS))
     t_end = max(float(problem.scene.t_end), float(t_eval[-1]))
     where = "scikit-sundae's CVODE"
@@ -159,8 +185,8 @@ def integrate(problem, scheme: str, t_eval, settings: dict) -> Trajectory:
         stats["wall_time"] = time.perf_counter() - start - stats["compile_time"]
 
     try:
-        solver = sun.cvode.CVODE(rhsfn, method="BDF", rtol=float(settings["rtol"]), atol=float(settings["atol"]),
-                                 linsolver="band", lband=lband, uband=uband)
+        solver = build_quietly(sun.cvode.CVODE, rhsfn, method="BDF", rtol=float(settings["rtol"]),
+                               atol=float(settings["atol"]), **linear)
         solver.init_step(0.0, Y0)
         targets = deque(float(ti) for ti in t_eval)
         while targets and targets[0] <= 0.0:
@@ -171,7 +197,8 @@ def integrate(problem, scheme: str, t_eval, settings: dict) -> Trajectory:
                 finish()
                 raise _failure(stats, t, "too many steps", "raise max_steps, or loosen rtol/atol", step)
             res = solver.step(t_end, "onestep")
-            stats["jac_evals"] = int(res.njev)
+            if "precond" not in linear:  # SUNDIALS' own Jacobians
+                stats["jac_evals"] = int(res.njev)
             if not res.success:
                 finish()
                 raise _failure(stats, t, f"CVODE: {res.message}", SUGGESTIONS.get(res.status, "loosen rtol/atol"),
@@ -196,12 +223,53 @@ def integrate(problem, scheme: str, t_eval, settings: dict) -> Trajectory:
     return Trajectory(t=t_eval, y=y, s=s, stats=stats)
 
 
-def _first_call(problem, fn, args, Y0, since) -> float:
-    """Seconds since ``since`` (importing JAX, building and compiling ``fn``) where this is the first call
-    of ``fn`` for the model's skeleton and ``P``; else 0 (that time is then the run's)."""
-    if not problem.model.shape_programs.first_use((PROGRAM, len(problem.params), "called")):
-        return 0.0
-    jax, _ = jax_modules()
-    jax.block_until_ready(fn(*args, Y0))
-    return time.perf_counter() - since
+def _linear_solver(problem, name: str, F, stats: dict) -> dict:
+    """scikit-sundae's options for the Newton systems (:data:`LINEAR_SOLVERS`, the module docstring)."""
+    if name not in LINEAR_SOLVERS:
+        raise ValueError(f"linear_solver: one of {', '.join(LINEAR_SOLVERS)}; got {name!r}")
+    if name == "band-dq":
+        lband, uband = bandwidths(problem.model, len(problem.params))
+        return dict(linsolver="band", lband=lband, uband=uband)
+    return dict(linsolver="gmres", krylov_dim=KRYLOV_DIM, precond=_preconditioner(problem, F, stats))
 
+
+def _preconditioner(problem, F, stats):
+    """``I - gamma J`` on every slot of the augmented state, ``J`` the state's Jacobian by coloured
+    difference quotients of the augmented right-hand side ``F`` (the ``y`` rows of ``F`` do not read
+    the sensitivities), factorised by SuperLU."""
+    import scipy.sparse as sp
+    import sksundae as sun
+    from scipy.sparse.linalg import splu
+
+    width = len(problem.params) + 1
+    st = structure(problem.model)
+    n = st.colours.size
+    pattern = st.pattern
+    rows = pattern.indices
+    cols = np.repeat(np.arange(n), np.diff(pattern.indptr))
+    pick = st.colours[cols]
+    groups = [np.flatnonzero(st.colours == c) for c in range(st.n_colours)]
+    identity = sp.identity(n, format="csc")
+    held: dict = {}
+
+    def psetup(t, Y, Yp, jok, jnew, gamma):
+        if not jok or "J" not in held:
+            y = np.asarray(Y[::width])
+            inc = ROOT_EPS * np.maximum(np.abs(y), 1.0)
+            f0 = np.asarray(Yp[::width])
+            compressed = np.empty((n, st.n_colours))
+            for c, group in enumerate(groups):
+                U = np.array(Y)
+                U[group * width] += inc[group]
+                compressed[:, c] = np.asarray(F(U))[::width] - f0
+            stats["rhs_evals"] += st.n_colours
+            stats["jac_evals"] += 1
+            values = compressed[rows, pick] / inc[cols]
+            held["J"] = sp.csc_matrix((values, pattern.indices, pattern.indptr), shape=(n, n))
+        jnew[0] = int(not jok)
+        held["lu"] = splu((identity - gamma * held["J"]).tocsc())
+
+    def psolve(t, Y, Yp, rvec, zvec, gamma, delta, lr):
+        zvec[:] = held["lu"].solve(np.asarray(rvec).reshape(n, width)).reshape(-1)
+
+    return sun.cvode.CVODEPrecond(psetup, psolve)
