@@ -289,8 +289,10 @@ def fit(scene, data, params=("C", "D"), *, method: str = "cvode", convention: st
     identifiable = ~null
     free = identifiable & ~bound
     cov = np.full((len(x), len(x)), np.nan)
-    if free.any():
-        cov[np.ix_(free, free)] = np.linalg.pinv(jac[:, free].T @ jac[:, free], hermitian=True)
+    if free.any():  # inverted with unit columns, so that the parameters' units do not cost digits
+        norms = np.linalg.norm(jac[:, free], axis=0)
+        unit = jac[:, free] / norms
+        cov[np.ix_(free, free)] = np.linalg.inv(unit.T @ unit) / np.outer(norms, norms)
     se = np.sqrt(np.diag(cov))
     corr = cov / np.outer(se, se)
     z = float(norm.ppf(0.5 + level / 2))
