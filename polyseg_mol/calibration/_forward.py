@@ -168,13 +168,16 @@ def integrate(problem, scheme: str, t_eval, settings: dict) -> Trajectory:
     n_params = len(problem.params)
     stats = {"steps": 0, "rhs_evals": 0, "jac_evals": 0, "wall_time": 0.0, "compile_time": 0.0}
     Y0 = interleave(problem.y0, problem.dy0)
+    name = settings.get("linear_solver", LINEAR_SOLVERS[0])
+    if name not in LINEAR_SOLVERS:
+        raise ValueError(f"linear_solver: one of {', '.join(LINEAR_SOLVERS)}; got {name!r}")
     F = augmented_rhs(problem, stats)
 
     def rhsfn(t, Y, Yp):
         stats["rhs_evals"] += 1
         Yp[:] = F(Y)
 
-    linear = _linear_solver(problem, settings.get("linear_solver", LINEAR_SOLVERS[0]), F, stats)
+    linear = _linear_solver(problem, name, F, stats)
     max_steps = int(settings.get("max_steps", MAX_STEPS))
     t_end = max(float(problem.scene.t_end), float(t_eval[-1]))
     where = "scikit-sundae's CVODE"
@@ -203,9 +206,10 @@ def integrate(problem, scheme: str, t_eval, settings: dict) -> Trajectory:
                 finish()
                 raise _failure(stats, t, f"CVODE: {res.message}", SUGGESTIONS.get(res.status, "loosen rtol/atol"),
                                step)
-            stats["steps"] += 1
             t_new = float(res.t)
-            step, t = t_new - t, t_new
+            if t_new > t:  # a call may return at the step it ended (after an interpolation)
+                stats["steps"] += 1
+                step, t = t_new - t, t_new
             if not np.all(np.isfinite(res.y)):
                 finish()
                 raise _failure(stats, t, NONFINITE["reason"], NONFINITE["suggestion"], step)
@@ -225,8 +229,6 @@ def integrate(problem, scheme: str, t_eval, settings: dict) -> Trajectory:
 
 def _linear_solver(problem, name: str, F, stats: dict) -> dict:
     """scikit-sundae's options for the Newton systems (:data:`LINEAR_SOLVERS`, the module docstring)."""
-    if name not in LINEAR_SOLVERS:
-        raise ValueError(f"linear_solver: one of {', '.join(LINEAR_SOLVERS)}; got {name!r}")
     if name == "band-dq":
         lband, uband = bandwidths(problem.model, len(problem.params))
         return dict(linsolver="band", lband=lband, uband=uband)
