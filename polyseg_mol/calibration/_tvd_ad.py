@@ -84,7 +84,8 @@ def integrate(problem, scheme, t_eval, settings) -> Trajectory:
     Returns
     -------
     Trajectory
-        ``stats``: ``steps``, ``rhs_evals`` (``stages * steps + 1``), ``wall_time``, ``compile_time``.
+        ``stats``: ``steps``, ``rhs_evals`` (``stages * steps + 1``), ``wall_time``, ``compile_time``
+        (importing JAX the first time, and compiling the program the first time of its key).
 
     Raises
     ------
@@ -95,13 +96,15 @@ def integrate(problem, scheme, t_eval, settings) -> Trajectory:
     """
     start = time.perf_counter()
     cfl = CFL.validate(settings["cfl"], scheme)  # the schemes' own bound: TVD up to cfl = 1
+    imported = jax_modules.cache_info().currsize > 0
     jax, jnp = jax_modules()
+    compile_time = 0.0 if imported else time.perf_counter() - start  # importing JAX: a one-off cost
     t_eval = np.asarray(t_eval, dtype=float)
     cache, key, build = _program(problem, scheme, t_eval.size)
     compile_start = time.perf_counter()
     compiled = key in cache
     program = cache.get(key, build)
-    compile_time = 0.0 if compiled else time.perf_counter() - compile_start
+    compile_time += 0.0 if compiled else time.perf_counter() - compile_start
     # the step budget's prediction from the scene's own model: problem.model may carry a placeholder D
     separated = Model.from_scene(problem.scene).separated_rate()
     dp = jax.tree.map(lambda *leaves: np.stack(leaves), *problem.dp)

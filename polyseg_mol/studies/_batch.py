@@ -39,8 +39,6 @@ from ._sweep import _dataset
 from ._worker import PROFILES, SCALARS, STEADY_TOL, check_quantities, peak_rss_mb
 
 METHODS = ("tvd-jax", "tvd-ssprk2-jax", "tvd-ssprk3-jax")
-#: solve settings a batch takes (fixed or swept), besides the method's options
-SETTINGS = ("t_eval", "steady_tol")
 FAILURES = {
     NONFINITE: ("the state became NaN or infinite",
                 "lower cfl, use a smooth limiter (vanalbada), or check the scene"),
@@ -80,7 +78,8 @@ def solve_batch(scene, vary, *, method="tvd-ssprk3-jax", outputs=None, zip=False
         ``solver_error``, with its message), the statistics (``steps``, ``rhs_evals``, ``min_phi``
         per point; ``wall_time`` and ``compile_time`` those of the whole batch divided evenly
         among its points; ``peak_rss_mb`` this process's) and the quantities (NaN for a point
-        that failed).  ``attrs["source"]`` is ``"polyseg_mol.solve_batch"``, ``attrs["executor"]``
+        that failed; ``segregation_time`` NaN where the criterion never fell to ``steady_tol``, without
+        the warning a solve gives).  ``attrs["source"]`` is ``"polyseg_mol.solve_batch"``, ``attrs["executor"]``
         ``"jax.vmap"``.
 
     Raises
@@ -95,6 +94,10 @@ def solve_batch(scene, vary, *, method="tvd-ssprk3-jax", outputs=None, zip=False
     if method not in METHODS:
         raise ValueError(f"method: solve_batch runs the compiled TVD methods {', '.join(METHODS)}; got "
                          f"{method!r} (pm.sweep runs any method)")
+    unknown = sorted(set(solve_options) - {"t_eval", "max_steps"})
+    if unknown:
+        raise ValueError(f"{unknown[0]}: solve_batch takes the settings t_eval, max_steps, steady_tol and cfl "
+                         "(one compiled program in this process: no workers, tolerances or progress)")
     quantities = check_quantities(outputs)
     fixed = {**solve_options, **{k: v for k, v in (("steady_tol", steady_tol), ("cfl", cfl)) if v is not None}}
     both = sorted(set(vary) & set(fixed)) if isinstance(vary, dict) else []
