@@ -169,7 +169,7 @@ def main(argv=None):
     parser.add_argument("--cfl", type=float, default=0.4)
     parser.add_argument("--rtol", type=float, default=None, help="cvode's rtol (atol 1e-2 of it); default its own")
     parser.add_argument("--fresh", default="tvd-ssprk3,cvode", help="methods of the fresh-process fits")
-    parser.add_argument("--fresh-timeout", type=float, default=240.0)
+    parser.add_argument("--fresh-timeout", type=float, default=120.0)
     parser.add_argument("--skip", default="", help="comma-separated parts to skip: coverage, bound, fresh")
     args = parser.parse_args(argv)
     skip = set(args.skip.split(","))

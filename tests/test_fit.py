@@ -177,6 +177,7 @@ def _rows(**changes):
     (_rows(), {"convention": "fraction", "x0": [0.2]}, "x0: one value per parameter"),
     (_rows(), {"convention": "fraction", "x0": {"D": -1.0}}, "x0: D = -1.0"),
     (_rows(), {"convention": "fraction", "level": 1.0}, "level"),
+    (_rows(), {"convention": "fraction", "max_nfev": 0}, "max_nfev: a positive integer"),
     (_rows(), {"convention": "fraction", "method": "scipy-bdf"}, "method: fits use"),
 ])
 def test_bad_tables_and_settings_are_refused_before_any_run(frame, kwargs, message):

@@ -270,6 +270,10 @@ def fit(scene, data, params=("C", "D"), *, method: str = "cvode", convention: st
     settings = settings_of(method, rtol, atol, cfl)
     if isinstance(level, bool) or not isinstance(level, (int, float)) or not 0 < level < 1:
         raise ValueError(f"level: a confidence level strictly between 0 and 1, got {level!r}")
+    if max_nfev is not None and (isinstance(max_nfev, bool) or not isinstance(max_nfev, (int, np.integer))
+                                 or max_nfev < 1):
+        raise ValueError(f"max_nfev: a positive integer (the optimiser's limit on evaluations) or None, "
+                         f"got {max_nfev!r}")
     pars = tuple(parse(s, params) for s in scenes)
     names = tuple(p.name for p in pars[0])
     obs = read(data, scenes, convention)
