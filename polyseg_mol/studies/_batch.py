@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import math
 import time
-import tomllib
 
 import numpy as np
 
@@ -34,7 +33,7 @@ from ..integrators._tvd_program import EXPLICIT_COST, NONFINITE, OK, TOO_MANY_ST
 from ..model._jax import jax_modules
 from ..model._model import model_and_initial_state
 from ..problem._scene import Scene
-from ._points import expand
+from ._points import classify, expand
 from ._sweep import _dataset
 from ._worker import PROFILES, SCALARS, STEADY_TOL, check_quantities, peak_rss_mb
 
@@ -105,7 +104,7 @@ def solve_batch(scene, vary, *, method="tvd-ssprk3-jax", outputs=None, zip=False
         raise ValueError(f"{both[0]}: both swept and given as a fixed setting ({fixed[both[0]]!r}); "
                          "give one or the other")
     names, axes, points = expand(scene, vary, method=method, solve=fixed, zipped=zip)
-    runs = [_prepare(point, quantities) for point in points]
+    runs = [_prepare(point, _scene_of(scene, names, point), quantities) for point in points]
     _check_one_skeleton(names, points, runs)
     compile_start = time.perf_counter()
     imported = jax_modules.cache_info().currsize > 0
@@ -131,9 +130,14 @@ def solve_batch(scene, vary, *, method="tvd-ssprk3-jax", outputs=None, zip=False
     return ds
 
 
-def _prepare(point, quantities) -> dict:
-    """A point's scene, model, numbers and settings, checked as :func:`polyseg_mol.solve` checks them."""
-    scene = Scene.from_dict(tomllib.loads(point.scene_toml))
+def _scene_of(scene, names, point):
+    """The point's scene, as :func:`~._points.expand` made it (its TOML is what the sweep's worker reads)."""
+    overrides = {n: v for n, v in zip(names, point.values, strict=True) if classify(n) == "scene"}
+    return scene.override(overrides) if overrides else scene
+
+
+def _prepare(point, scene, quantities) -> dict:
+    """A point's model, numbers and settings, checked as :func:`polyseg_mol.solve` checks them."""
     if point.method not in METHODS:
         raise ValueError(f"method: solve_batch runs the compiled TVD methods {', '.join(METHODS)}; a point "
                          f"has {point.method!r}")
