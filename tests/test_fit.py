@@ -16,7 +16,8 @@ from polyseg_mol.calibration._data import read
 from polyseg_mol.calibration._fit import Fit, _identify
 
 SIGMA = 1e-3
-BASE = pm.Scene.builtin("paper-fig2").replace(t_end=1.0, outputs=(0.0, 1.0))
+FINE = pm.Scene.builtin("paper-fig2").replace(t_end=1.0, outputs=(0.0, 1.0))  # 20 x 10, for the tables
+BASE = FINE.replace(nz=10, ns=3)  # the fits: a third of the compilation of 20 x 10
 TIMES = (0.5, 1.0)
 CFL = 0.4
 FIT = {"method": "tvd", "cfl": CFL}  # the compiled TVD loop's derivatives: the cheapest exact Jacobian here
@@ -53,9 +54,9 @@ def test_recovers_C_and_D_within_their_errors():
         lo, hi = f.intervals[name]
         assert f.interval_kind[name] == "wald"
         assert hi - lo == pytest.approx(2 * 1.959964 * f.stderr[name], rel=1e-6)
-    # chi2 of 400 unit normals: within five of its standard deviations of the dof
+    # chi2 of 60 unit normals: within five of its standard deviations of the dof
     assert abs(f.chi2 - f.dof) < 5 * math.sqrt(2 * f.dof)
-    assert f.dof == len(f.residuals) - 2 == 2 * 20 * 10 - 2
+    assert f.dof == len(f.residuals) - 2 == 2 * 10 * 3 - 2
     np.testing.assert_allclose(np.diag(f.correlation), 1.0)
     np.testing.assert_allclose(f.covariance, f.covariance.T)
     # one sensitivity run per distinct point: residuals and Jacobian from the same run
@@ -143,7 +144,7 @@ def test_profile_interval_of_a_quadratic_chi2():
 def test_rows_interpolate_linearly_between_cell_centres():
     z = np.array([0.0, 0.025, 0.05, 0.3, 0.99])
     frame = pd.DataFrame({"t": 1.0, "z": z, "size": 0.575, "phi": 0.1, "sigma": 1.0})
-    obs = read(frame, (BASE,), "density")
+    obs = read(frame, (FINE,), "density")
     (group,) = obs.groups
     value = np.random.default_rng(3).random((1, 20, 10))
     centres = (np.arange(20) + 0.5) / 20
@@ -182,27 +183,27 @@ def _rows(**changes):
 ])
 def test_bad_tables_and_settings_are_refused_before_any_run(frame, kwargs, message):
     with pytest.raises(ValueError, match=message):
-        pm.fit(BASE, frame, ("C", "D"), **kwargs)
+        pm.fit(FINE, frame, ("C", "D"), **kwargs)
 
 
 def test_the_table_says_its_convention_and_discrete_sizes_need_none():
     frame = _rows()
     frame.attrs["convention"] = "fraction"
-    assert read(frame, (BASE,)).convention == "fraction"
+    assert read(frame, (FINE,)).convention == "fraction"
     with pytest.raises(ValueError, match="contradicts"):
-        read(frame, (BASE,), "density")
+        read(frame, (FINE,), "density")
     bi = pm.Scene(nz=10, sizes=(0.5, 1.0), mixture="uniform", C=0.2, D=0.01, t_end=1.0)
     obs = read(pd.DataFrame({"t": [1.0], "z": [0.5], "size": [1.0], "phi": [0.5], "sigma": [0.1]}), (bi,))
     assert obs.convention is None and obs.groups[0].bins.tolist() == [1]
     with pytest.raises(ValueError, match="needs a column 'scene'"):
-        read(_rows(), (BASE, BASE), "fraction")
+        read(_rows(), (FINE, FINE), "fraction")
 
 
 def test_an_xarray_dataset_is_read_like_its_table():
     frame = _rows(t=[1.0, 1.0], z=[0.025, 0.5])
     ds = frame.to_xarray()
     ds.attrs["convention"] = "density"
-    obs = read(ds, (BASE,))
+    obs = read(ds, (FINE,))
     assert obs.convention == "density" and obs.observed.tolist() == [0.1, 0.1] and len(obs.table) == 2
 
 
