@@ -74,7 +74,8 @@ def test_value_is_the_run_and_stats_are_counted(fig2):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", FIG4B_PARAMS)
 def test_fig4b_phi_derivatives_match_differences(fig4b, name):
-    assert relative_error(fig4b[name], finite_difference(FIG4B, name)) < limit(name)
+    step = 1e-4 if name == "D" else 1e-3
+    assert relative_error(fig4b[name], finite_difference(FIG4B, name, rel_step=step)) < limit(name)
 
 
 def test_sbar_derivative_follows_the_sizes_tangent():

@@ -18,11 +18,14 @@ and number of parameters.
 the steady state (:func:`polyseg_mol._run.run`, which locates the crossing
 on the solver's dense output), then refined by Newton's method on
 ``g(y(t)) = tol`` along the engine's own trajectory: each iterate is one run
-of the engine to that time, which also gives the sensitivities there.  Once
-a Newton correction ``dt`` is below :data:`NEWTON_RTOL` relative to ``t*``,
-the state and sensitivities are carried to ``t + dt`` by one Taylor step
-(their time derivatives are the augmented right-hand side), whose error is
-of order ``dt**2``.
+of the engine, sampled at a few times around the estimate (:data:`SAMPLES`
+on each side, :data:`SAMPLE_RTOL` apart relative to ``max(t, 1)``), which
+also gives the sensitivities there.  Once the Newton correction from the
+nearest sample is within the samples' spacing, the state and sensitivities
+are carried to the crossing by one Taylor step (their time derivatives are
+the augmented right-hand side), whose error is of order ``dt**2``.  CVODE's
+internal steps do not depend on the output times, so every sample of a run
+lies on one interpolant.
 """
 
 from __future__ import annotations
@@ -37,8 +40,9 @@ from ..errors import SolverError
 from ..model._jax import jax_modules
 from ._forward import augmented_rhs, interleave, split
 
-NEWTON_RTOL = 1e-9  #: a Newton correction below this, relative to max(t*, 1), is carried by one Taylor step
-MAX_NEWTON = 8
+#: each run samples the trajectory at ``t + k SAMPLE_RTOL max(t, 1)``, ``|k| <= SAMPLES``
+SAMPLE_RTOL, SAMPLES = 1e-6, 4
+MAX_NEWTON = 6
 PROGRAM = "segregation-time-derivatives"
 SUM_KEYS = ("steps", "rhs_evals", "jac_evals", "compile_time")
 
@@ -134,32 +138,37 @@ def crossing(problem, module, scheme: str, tol: float, settings: dict):
     aug = augmented_rhs(problem, stats)
     first = problem.model.shape_programs.first_use((PROGRAM, n_params, "called"))
     for _ in range(MAX_NEWTON):
-        trajectory = module.integrate(problem, scheme, np.array([t]), settings)
+        spacing = SAMPLE_RTOL * max(t, 1.0)
+        times = np.unique(np.clip(t + spacing * np.arange(-SAMPLES, SAMPLES + 1), 0.0, t_end))
+        trajectory = module.integrate(problem, scheme, times, settings)
         stats["runs"] += 1
         for key in SUM_KEYS:
             stats[key] += trajectory.stats.get(key) or 0
-        y, s = trajectory.y[-1], trajectory.s[:, -1]
         if first:
             compile_start = time.perf_counter()
-            at(y, s)
+            at(trajectory.y[0], trajectory.s[:, 0])
             stats["compile_time"] += time.perf_counter() - compile_start
             first = False
-        g, g_t, _ = at(y, s)
-        if not (g_t < 0 and math.isfinite(g)):
-            break
-        dt = -(g - tol) / g_t
-        if abs(dt) <= NEWTON_RTOL * max(t, 1.0):
+        newton = []  # per sample: (|correction|, correction, criterion's rate, index)
+        for j in range(times.size):
+            g, g_t, _ = at(trajectory.y[j], trajectory.s[:, j])
+            if g_t < 0 and math.isfinite(g):
+                dt = -(g - tol) / g_t
+                newton.append((abs(dt), dt, g_t, j))
+        if not newton:
+            raise SolverError(scheme, t, stats, f"the steady criterion is not falling near t = {t:.6g}, so the "
+                              "crossing has no derivative", "change tol, so that the criterion crosses it while "
+                              "falling")
+        _, dt, g_t, j = min(newton)
+        if abs(dt) <= spacing:  # within the samples: one Taylor step from the nearest
+            y, s = trajectory.y[j], trajectory.s[:, j]
             dy, ds = split(aug(interleave(y, s)), n_params)
-            y, s, t = y + dt * dy, s + dt * ds, t + dt
+            y, s, t = y + dt * dy, s + dt * ds, float(times[j] + dt)
             break
-        t = min(max(t + dt, 0.0), t_end)
+        t = min(max(float(times[j] + dt), 0.0), t_end)
     else:
         raise SolverError(scheme, t, stats, f"Newton's method on the steady criterion did not settle in "
                           f"{MAX_NEWTON} runs (last correction {dt:.3g})", "loosen tol, or tighten rtol/atol")
-    if not (g_t < 0 and math.isfinite(g)):
-        raise SolverError(scheme, t, stats, f"the steady criterion is not falling at t = {t:.6g} "
-                          f"(its rate {g_t:.3g}), so the crossing has no derivative",
-                          "change tol, so that the criterion crosses it while falling")
     _, g_t, dg = at(y, s)
     stats["wall_time"] = time.perf_counter() - start - stats["compile_time"]
     return t, -dg / g_t, stats
