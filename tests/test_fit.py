@@ -266,7 +266,7 @@ def test_sbar_profiles_recover_C_and_D():
 
 
 @pytest.mark.slow
-def test_segregation_times_of_two_mixtures_fit_their_shared_C():
+def test_segregation_times_of_two_mixtures_fit_their_shared_C(tmp_path):
     scenes = [BI.replace(mixture="fractions", fractions=f, t_end=30.0, outputs=None) for f in ((0.3, 0.7), (0.7, 0.3))]
     times = [pm.segregation_time(s.replace(C=0.3), method="tvd", cfl=CFL) for s in scenes]  # the numpy loop's
     frame = pd.DataFrame({"scene": [0, 1], "segregation_time": times, "sigma": [0.05, 0.05]})
@@ -274,3 +274,5 @@ def test_segregation_times_of_two_mixtures_fit_their_shared_C():
     assert f.estimates["C"] == pytest.approx(0.3, rel=1e-5) and f.dof == 1
     assert isinstance(f.scene, tuple) and len(f.result) == 2
     np.testing.assert_allclose([r.t_steady for r in f.result], times, rtol=1e-3)
+    back = Fit.load(f.save(tmp_path / "fit.nc"))
+    assert back.scene == f.scene and back.estimates == f.estimates and "segregation_time" in back.summary()

@@ -12,7 +12,8 @@ the Jacobian.
 With continuous size bins a ``phi`` column is ambiguous: a bin's volume
 fraction ``phi_j w_j`` (``"fraction"``) or the density in ``s``, ``phi_j``
 (``"density"``).  The table or the caller must say which; with discrete
-sizes (``w_j = 1``) both agree.
+sizes (``w_j = 1``) both agree.  A row's class is found once, from the
+scenes as given: a fitted size moves its class, not the rows that observe it.
 """
 
 from __future__ import annotations
