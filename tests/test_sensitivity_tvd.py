@@ -9,11 +9,12 @@ import pytest
 import polyseg_mol as pm
 from polyseg_mol.calibration import _tvd_ad
 from polyseg_mol.calibration._parameters import parse, problem_of, with_values
+from polyseg_mol.integrators import get_integrator
 
 # the paper scene's physics on a coarser grid: the compilation's time grows with the classes
 FIG2 = pm.Scene.builtin("paper-fig2").replace(nz=10, ns=3, t_end=1.0, outputs=(0.0, 0.5, 1.0))
 FIG4B = pm.Scene.builtin("fig4b").replace(nz=10, t_end=1.0, outputs=(0.0, 0.5, 1.0))
-CFL = 1.0  # pm.sensitivity's default for the TVD schemes
+CFL = get_integrator("tvd-ssprk3").defaults()["cfl"]  # the scheme's default, which pm.sensitivity takes too
 REL = 1e-6  # agreement asked of derivatives against central differences (relative to the largest)
 
 

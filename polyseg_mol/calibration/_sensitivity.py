@@ -63,7 +63,11 @@ def settings_of(method: str, rtol, atol, cfl) -> dict:
     if rtol is not None or atol is not None:
         raise ValueError(f"rtol/atol: method {method!r} is explicit and has no tolerances; control its "
                          "accuracy with cfl")
-    return {"cfl": 1.0 if cfl is None else check_positive("cfl", cfl)}
+    if cfl is None:  # the scheme's own default, so that a derivative is of what pm.solve runs
+        from ..integrators import get_integrator
+
+        return {"cfl": float(get_integrator(method).defaults()["cfl"])}
+    return {"cfl": check_positive("cfl", cfl)}
 
 
 @dataclass(frozen=True, eq=False)
@@ -169,7 +173,7 @@ def sensitivity(scene, params=("C", "D"), *, method: str = "cvode", quantity: st
     rtol, atol : float, optional
         Tolerances of ``cvode`` on the state and the sensitivities (default 1e-8, 1e-10).
     cfl : float, optional
-        The TVD schemes' CFL number (default 1).
+        The TVD schemes' CFL number (default the scheme's own, as for :func:`~polyseg_mol.solve`).
     tol : float
         The criterion's threshold for ``segregation_time`` (default 0.01).
 
@@ -192,9 +196,13 @@ def sensitivity(scene, params=("C", "D"), *, method: str = "cvode", quantity: st
     problem = problem_of(scene, params)
     values = {p.name: p.value(scene) for p in problem.params}
     if quantity == "segregation_time":
-        from ._crossing import crossing
+        tol = check_positive("tol", tol)
+        if hasattr(module, "crossing"):  # the scheme's own discrete crossing, differentiated with it
+            t_star, dt_star, stats = module.crossing(problem, scheme, tol, settings)
+        else:
+            from ._crossing import crossing
 
-        t_star, dt_star, stats = crossing(problem, module, scheme, check_positive("tol", tol), settings)
+            t_star, dt_star, stats = crossing(problem, module, scheme, tol, settings)
         return Sensitivity(scene=scene, quantity=quantity, params=problem.names, values=values, method=method,
                            t=np.array([t_star]), value=np.asarray(t_star), derivatives=np.asarray(dt_star),
                            stats=stats)

@@ -39,22 +39,23 @@ FAILURES = {
 }
 
 
-def _program(problem, scheme, nt):
-    """The compiled ``(p, y0, dp, dy0, t_eval, t_end, cfl, max_steps, sep) -> (run, tangents of phi)``."""
+def _program(problem, scheme, nt, steady=False):
+    """The compiled ``(p, y0, dp, dy0, t_eval, t_end, cfl, max_steps, tol, sep) -> (run, tangents)``:
+    the tangents of ``phi`` at the outputs, or with ``steady`` those of the crossing time ``t_steady``."""
     jax, jnp = jax_modules()
     model, P = problem.model, len(problem.params)
-    run = whole_run(model, STAGES[scheme], False)
+    run = whole_run(model, STAGES[scheme], steady)
 
-    def differentiated(p, y0, dp, dy0, t_eval, t_end, cfl, max_steps, separated):
-        def phi(p, y0):
-            out = run(p, y0, t_eval, t_end, cfl, max_steps, -jnp.inf, separated)
-            return out["phi"], out
+    def differentiated(p, y0, dp, dy0, t_eval, t_end, cfl, max_steps, tol, separated):
+        def quantity(p, y0):
+            out = run(p, y0, t_eval, t_end, cfl, max_steps, tol, separated)
+            return (out["t_steady"] if steady else out["phi"]), out
 
         def along(dp_k, dy0_k):
-            return jax.jvp(phi, (p, y0), (dp_k, dy0_k), has_aux=True)
+            return jax.jvp(quantity, (p, y0), (dp_k, dy0_k), has_aux=True)
 
-        _, dphi, out = jax.vmap(along, out_axes=(None, 0, None))(dp, dy0)
-        return out, dphi
+        _, tangent, out = jax.vmap(along, out_axes=(None, 0, None))(dp, dy0)
+        return out, tangent
 
     def build():
         f64, i64 = jax.ShapeDtypeStruct((), jnp.float64), jax.ShapeDtypeStruct((), jnp.int64)
@@ -64,9 +65,41 @@ def _program(problem, scheme, nt):
         return jax.jit(differentiated).lower(shapes, state, tangents, jax.ShapeDtypeStruct((P, state.shape[0]),
                                                                                           jnp.float64),
                                              jax.ShapeDtypeStruct((nt,), jnp.float64), f64, f64, i64,
-                                             f64).compile()
+                                             f64, f64).compile()
 
-    return model.shape_programs, ("tvd-ad", STAGES[scheme], P, nt), build
+    return model.shape_programs, ("tvd-ad", STAGES[scheme], P, nt, steady), build
+
+
+def _differentiate(problem, scheme, t_eval, settings, tol=None):
+    """One differentiated run: ``(out, tangents, stats)``; with ``tol`` to the steady crossing."""
+    start = time.perf_counter()
+    cfl = CFL.validate(settings["cfl"], scheme)  # the schemes' own bound: TVD up to cfl = 1
+    imported = jax_modules.cache_info().currsize > 0
+    jax, jnp = jax_modules()
+    compile_time = 0.0 if imported else time.perf_counter() - start  # importing JAX: a one-off cost
+    t_eval = np.asarray(t_eval, dtype=float)
+    steady = tol is not None
+    cache, key, build = _program(problem, scheme, t_eval.size, steady)
+    compile_start = time.perf_counter()
+    compiled = key in cache
+    program = cache.get(key, build)
+    compile_time += 0.0 if compiled else time.perf_counter() - compile_start
+    # the step budget's prediction from the scene's own model: problem.model may carry a placeholder D
+    separated = Model.from_scene(problem.scene).separated_rate()
+    dp = jax.tree.map(lambda *leaves: np.stack(leaves), *problem.dp)
+    t_end = float(problem.scene.t_end) if steady else float(t_eval[-1])
+    out, tangents = program(problem.p, problem.y0, dp, problem.dy0, t_eval, t_end, cfl, MAX_STEPS,
+                            float(tol) if steady else -np.inf, separated)
+    out, tangents = jax.device_get((out, tangents))
+    steps, status = int(out["steps"]), int(out["status"])
+    stats = {"steps": steps, "rhs_evals": len(STAGES[scheme]) * steps + 1,
+             "wall_time": time.perf_counter() - start - compile_time, "compile_time": compile_time}
+    if status != OK:
+        reason, advice = FAILURES[status]
+        if status == TOO_MANY_STEPS or status == EXPLICIT_COST:
+            reason = f"{reason} (max_steps = {MAX_STEPS})"
+        raise SolverError(scheme, float(out["t"]), stats, reason, advice)
+    return out, tangents, stats
 
 
 def integrate(problem, scheme, t_eval, settings) -> Trajectory:
@@ -94,31 +127,26 @@ def integrate(problem, scheme, t_eval, settings) -> Trajectory:
     SolverError
         If the state becomes non-finite, or the run needs more than the compiled schemes' step budget.
     """
-    start = time.perf_counter()
-    cfl = CFL.validate(settings["cfl"], scheme)  # the schemes' own bound: TVD up to cfl = 1
-    imported = jax_modules.cache_info().currsize > 0
-    jax, jnp = jax_modules()
-    compile_time = 0.0 if imported else time.perf_counter() - start  # importing JAX: a one-off cost
-    t_eval = np.asarray(t_eval, dtype=float)
-    cache, key, build = _program(problem, scheme, t_eval.size)
-    compile_start = time.perf_counter()
-    compiled = key in cache
-    program = cache.get(key, build)
-    compile_time += 0.0 if compiled else time.perf_counter() - compile_start
-    # the step budget's prediction from the scene's own model: problem.model may carry a placeholder D
-    separated = Model.from_scene(problem.scene).separated_rate()
-    dp = jax.tree.map(lambda *leaves: np.stack(leaves), *problem.dp)
-    out, dphi = program(problem.p, problem.y0, dp, problem.dy0, t_eval, float(t_eval[-1]),
-                        cfl, MAX_STEPS, separated)
-    out, dphi = jax.device_get((out, dphi))
-    steps, status = int(out["steps"]), int(out["status"])
-    stats = {"steps": steps, "rhs_evals": len(STAGES[scheme]) * steps + 1,
-             "wall_time": time.perf_counter() - start - compile_time, "compile_time": compile_time}
-    if status != OK:
-        reason, advice = FAILURES[status]
-        if status == TOO_MANY_STEPS or status == EXPLICIT_COST:
-            reason = f"{reason} (max_steps = {MAX_STEPS})"
-        raise SolverError(scheme, float(out["t"]), stats, reason, advice)
-    nt, n = t_eval.size, problem.y0.size
-    return Trajectory(t=t_eval, y=np.asarray(out["phi"]).reshape(nt, n),
+    out, dphi, stats = _differentiate(problem, scheme, t_eval, settings)
+    nt, n = len(t_eval), problem.y0.size
+    return Trajectory(t=np.asarray(t_eval, dtype=float), y=np.asarray(out["phi"]).reshape(nt, n),
                       s=np.asarray(dphi).reshape(len(problem.params), nt, n), stats=stats)
+
+
+def crossing(problem, scheme, tol, settings):
+    """The scheme's segregation time and its exact derivatives: ``(t*, dt*/dp (P,), stats)``.
+
+    The crossing is the scheme's own (the criterion linear between the two steps around it, as the
+    integration loop locates it), differentiated with the run: the derivative of what ``segregation_time``
+    returns for this scheme, not the implicit-function theorem's on the continuous run.
+
+    Raises
+    ------
+    SolverError
+        If the run fails, or the criterion never falls to ``tol`` by the scene's ``t_end``.
+    """
+    out, dt, stats = _differentiate(problem, scheme, [0.0], settings, tol=tol)
+    if not bool(out["steady"]):
+        raise SolverError(scheme, float(out["t"]), stats, f"the steady criterion never fell to {tol:g} by "
+                          f"t_end = {problem.scene.t_end:g}", "raise the scene's t_end, or tol")
+    return float(out["t_steady"]), np.asarray(dt, dtype=float), stats
