@@ -13,7 +13,8 @@ import pytest
 import polyseg_mol as pm
 from polyseg_mol.calibration import _profile
 from polyseg_mol.calibration._data import read
-from polyseg_mol.calibration._fit import Fit, _identify
+from polyseg_mol.calibration._fit import _identify
+from polyseg_mol.calibration._fit_record import Fit
 
 SIGMA = 1e-3
 FINE = pm.Scene.builtin("paper-fig2").replace(t_end=1.0, outputs=(0.0, 1.0))  # 20 x 10, for the tables

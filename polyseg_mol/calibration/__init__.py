@@ -18,9 +18,10 @@ from .._lazy import lazy
 __all__ = ["Fit", "Sensitivity", "fit", "sensitivity"]
 
 __getattr__, __dir__ = lazy(__name__, {
-    "Sensitivity": "._sensitivity", "sensitivity": "._sensitivity", "Fit": "._fit", "fit": "._fit",
+    "Sensitivity": "._sensitivity", "sensitivity": "._sensitivity", "Fit": "._fit_record", "fit": "._fit",
 })
 
 if TYPE_CHECKING:
-    from ._fit import Fit, fit
+    from ._fit import fit
+    from ._fit_record import Fit
     from ._sensitivity import Sensitivity, sensitivity

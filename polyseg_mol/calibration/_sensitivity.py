@@ -2,18 +2,20 @@
 
 Two ways, chosen by the method:
 
-- ``cvode`` (the default): the forward sensitivity equations
-  ``dS_k/dt = f_y S_k + f_p dp_k`` integrated with the state by CVODE, every
-  product taken by JAX forward mode on the one right-hand side
-  (:mod:`._forward`).  Their error is controlled with the state's, so they
-  converge to the derivatives of the continuous-in-time solution as
-  ``rtol`` falls.
-- ``tvd``, ``tvd-ssprk2``, ``tvd-ssprk3`` (or their ``-jax`` names): forward-mode
-  automatic differentiation of the compiled TVD loop (:mod:`._tvd_ad`): the
-  exact derivatives of what that scheme computes, step sizes included.
-
-The segregation time's derivative follows from the implicit-function theorem
-at the crossing of the paper's criterion (:mod:`._crossing`).
+- ``tvd``, ``tvd-ssprk2``, ``tvd-ssprk3`` (the default; or their ``-jax``
+  names): forward-mode automatic differentiation of the compiled TVD loop
+  (:mod:`._tvd_ad`): the exact derivatives of what that scheme computes, step
+  sizes included; the segregation time is the scheme's own crossing,
+  differentiated with the run.
+- ``cvode``: the forward sensitivity equations ``dS_k/dt = f_y S_k + f_p dp_k``
+  integrated with the state by CVODE, every product taken by JAX forward mode
+  on the one right-hand side (:mod:`._forward`).  Their error is controlled
+  with the state's, so they converge to the derivatives of the
+  continuous-in-time solution as ``rtol`` falls; the segregation time's
+  derivative follows from the implicit-function theorem at the crossing
+  (:mod:`._crossing`).  Where the limiter switches branches (superbee) the
+  sensitivities' right-hand side has a jumping Jacobian, and they take many
+  more steps than the state alone.
 """
 
 from __future__ import annotations
@@ -151,7 +153,7 @@ def quantity_of(problem: Problem, trajectory: Trajectory, quantity: str):
     return phi @ (w * s), d
 
 
-def sensitivity(scene, params=("C", "D"), *, method: str = "cvode", quantity: str = "phi", t_eval=None,
+def sensitivity(scene, params=("C", "D"), *, method: str = "tvd-ssprk3", quantity: str = "phi", t_eval=None,
                 rtol: float | None = None, atol: float | None = None, cfl: float | None = None,
                 tol: float = 0.01) -> Sensitivity:
     """Derivatives of ``quantity`` with respect to the scene parameters ``params``.
@@ -163,8 +165,9 @@ def sensitivity(scene, params=("C", "D"), *, method: str = "cvode", quantity: st
         ``"C"``, ``"D"``, ``"sizes[j]"``, ``"s_min"``, ``"s_max"``, ``"fractions[j]"``,
         ``"density[j]"`` (or a comma-separated string of them); see docs/calibration.md.
     method : str
-        ``"cvode"`` (forward sensitivity equations, default) or a TVD scheme (automatic
-        differentiation of its compiled loop).
+        A TVD scheme (automatic differentiation of its compiled loop; default ``"tvd-ssprk3"``), or
+        ``"cvode"`` (the forward sensitivity equations, which converge to the continuous-in-time
+        derivatives as ``rtol`` falls, at many more steps than the state alone on limited scenes).
     quantity : {"phi", "sbar", "segregation_time"}
         ``phi`` and ``sbar`` at the output times; the time at which the paper's criterion
         ``int int |dphi/dt| dz ds`` first falls to ``tol``.

@@ -17,9 +17,9 @@ def add_parser(sub) -> None:
                                      "table of observations by weighted least squares with exact Jacobians; "
                                      "print the estimates with their uncertainties.")
     add_scene_arguments(fit, one_method=False)
-    fit.add_argument("--method", default="cvode",
-                     help="how the derivatives are computed: cvode (forward sensitivity equations, default) "
-                          "or tvd, tvd-ssprk2, tvd-ssprk3 (the scheme's compiled loop differentiated)")
+    fit.add_argument("--method", default="tvd-ssprk3",
+                     help="how the derivatives are computed: tvd, tvd-ssprk2, tvd-ssprk3 (the scheme's compiled "
+                          "loop differentiated; default tvd-ssprk3) or cvode (forward sensitivity equations)")
     fit.add_argument("--rtol", type=float, help="relative tolerance of cvode")
     fit.add_argument("--atol", type=float, help="absolute tolerance of cvode")
     fit.add_argument("--cfl", type=float, help="CFL fraction of the stable step (TVD schemes)")
