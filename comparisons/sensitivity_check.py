@@ -95,7 +95,7 @@ def check(name, phi_scene, time_scene, params, args, rows):
           flush=True)
     if name == "paper-fig2":
         print("  (paper-fig2's mixture is uniform: no fractions[j] parameter; fig4b checks a fraction)")
-    options = dict(rtol=args.rtol, atol=args.rtol * 1e-2)
+    options = dict(method="cvode", rtol=args.rtol, atol=args.rtol * 1e-2)
     sens = {}
     for quantity, scene in (("phi", phi_scene), ("segregation_time", time_scene)):
         start = time.perf_counter()

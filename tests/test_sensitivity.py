@@ -14,7 +14,8 @@ FIG2 = pm.Scene.builtin("paper-fig2").replace(nz=10, ns=3, t_end=0.5, outputs=(0
 FIG4B = pm.Scene.builtin("fig4b").replace(nz=10, t_end=1.0, outputs=(0.0, 0.5, 1.0))
 FIG2_PARAMS = ("C", "D", "s_min")
 FIG4B_PARAMS = ("sizes[0]", "fractions[0]", "D")  # D = 0 in fig4b: the derivative at the bound
-TOL = dict(rtol=1e-8, atol=1e-10)  # of the sensitivities
+TOL = dict(method="cvode", rtol=1e-8, atol=1e-10)  # of the sensitivities
+SETTINGS = dict(rtol=1e-8, atol=1e-10)  # the same, as the engine takes them
 REFERENCE = dict(rtol=1e-11, atol=1e-13)  # of the runs differenced
 REL = 1e-5
 
@@ -88,7 +89,7 @@ def test_sbar_derivative_follows_the_sizes_tangent():
 
 def test_outputs_sample_one_trajectory_and_the_band_solver_agrees():
     problem = problem_of(FIG2, FIG2_PARAMS)
-    settings = dict(TOL)
+    settings = dict(SETTINGS)
     one = _forward.integrate(problem, "cvode", [0.1], settings)
     three = _forward.integrate(problem, "cvode", [0.02, 0.05, 0.1], settings)
     np.testing.assert_array_equal(one.s[:, -1], three.s[:, -1])  # the steps do not depend on the outputs
@@ -116,7 +117,7 @@ def test_segregation_time_derivatives_match_differences():
 
 def test_segregation_time_not_reached_is_a_solver_error():
     with pytest.raises(pm.SolverError, match="never fell to tol") as info:
-        pm.sensitivity(FIG2, FIG2_PARAMS, quantity="segregation_time", tol=1e-6)
+        pm.sensitivity(FIG2, FIG2_PARAMS, method="cvode", quantity="segregation_time", tol=1e-6)
     assert info.value.method == "cvode"
 
 
@@ -129,19 +130,19 @@ def test_segregation_time_not_reached_is_a_solver_error():
 ])
 def test_bad_requests_are_value_errors(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        pm.sensitivity(FIG2, **({"params": ("C",)} | kwargs))
+        pm.sensitivity(FIG2, **({"params": ("C",), "method": "cvode"} | kwargs))
 
 
 def test_bad_linear_solver_is_a_value_error():
     with pytest.raises(ValueError, match="linear_solver"):
-        _forward.integrate(problem_of(FIG2, ("C",)), "cvode", [0.5], dict(TOL, linear_solver="lu"))
+        _forward.integrate(problem_of(FIG2, ("C",)), "cvode", [0.5], dict(SETTINGS, linear_solver="lu"))
 
 
 def test_failing_runs_are_solver_errors():
     problem = problem_of(FIG2, FIG2_PARAMS)
     with pytest.raises(pm.SolverError, match="too many steps") as info:
-        _forward.integrate(problem, "cvode", [0.5], dict(TOL, max_steps=3))
+        _forward.integrate(problem, "cvode", [0.5], dict(SETTINGS, max_steps=3))
     assert info.value.method == "cvode" and info.value.stats["steps"] == 3
     with pytest.raises(pm.SolverError) as info:  # SUNDIALS refuses tolerances below its precision
-        pm.sensitivity(FIG2, FIG2_PARAMS, rtol=1e-30, atol=1e-300)
+        pm.sensitivity(FIG2, FIG2_PARAMS, method="cvode", rtol=1e-30, atol=1e-300)
     assert info.value.method == "cvode"
