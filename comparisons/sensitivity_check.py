@@ -11,8 +11,10 @@ outputs) instead of its t_end 30: its D is 0, and past the segregation time
 (about 3.65) each class's volume fraction decays to round-off level in the
 layer of the other; SuperBee's branch there is chosen by round-off, so the
 sensitivities' right-hand side jumps at that level and CVODE's step
-collapses (to ``t + h == t`` near t = 9.45 at rtol 1e-10).  Its segregation
-time is taken on the built-in scene (the crossing lies before t = 3.65).
+collapses (to ``t + h == t`` near t = 9.45 at rtol 1e-10; at rtol 1e-8 and
+1e-9 the error test already fails near t = 2.9).  Its sensitivities are
+therefore run at ``--fig4b-rtol`` (default 1e-10), and its segregation time
+is taken on the built-in scene (the crossing, about 3.65, comes first).
 
 References: central differences of ``pm.solve`` / ``pm.segregation_time``
 runs of method cvode at ``--ref-rtol`` (atol = rtol / 100), at steps
@@ -24,7 +26,7 @@ f(2h)) / (2h)``, at ``h = 1e-6`` and ``1e-5`` (no extrapolation: the runs'
 dependence on D is not smooth at 0, where the limiter's branches change as
 diffusion starts), and both errors are printed.
 
-    python comparisons/sensitivity_check.py [--rtol 1e-9] [--ref-rtol 1e-12] [--only fig2|fig4b]
+    python comparisons/sensitivity_check.py [--rtol 1e-9] [--fig4b-rtol 1e-10] [--ref-rtol 1e-12] [--only ...]
 
 Exits with status 1 if a check misses ``--target`` (default 1e-6).
 """
@@ -95,7 +97,9 @@ def check(name, phi_scene, time_scene, params, args, rows):
           flush=True)
     if name == "paper-fig2":
         print("  (paper-fig2's mixture is uniform: no fractions[j] parameter; fig4b checks a fraction)")
-    options = dict(method="cvode", rtol=args.rtol, atol=args.rtol * 1e-2)
+    rtol = args.fig4b_rtol if name == "fig4b" else args.rtol
+    print(f"  sensitivities at rtol {rtol:g}", flush=True)
+    options = dict(method="cvode", rtol=rtol, atol=rtol * 1e-2)
     sens = {}
     for quantity, scene in (("phi", phi_scene), ("segregation_time", time_scene)):
         start = time.perf_counter()
@@ -131,9 +135,11 @@ def main(argv=None) -> int:
     parser.add_argument("--ref-rtol", type=float, default=1e-12, help="of the differenced runs")
     parser.add_argument("--target", type=float, default=1e-6)
     parser.add_argument("--fig4b-t-end", type=float, default=3.0)
+    parser.add_argument("--fig4b-rtol", type=float, default=1e-10, help="of fig4b's sensitivities (see above)")
     parser.add_argument("--only", choices=("fig2", "fig4b"))
     args = parser.parse_args(argv)
-    print(f"sensitivities: cvode rtol {args.rtol:g}; references: cvode rtol {args.ref_rtol:g}; target {args.target:g}")
+    print(f"sensitivities: cvode rtol {args.rtol:g} (fig4b {args.fig4b_rtol:g}); references: cvode rtol "
+          f"{args.ref_rtol:g}; target {args.target:g}")
     start = time.perf_counter()
     rows: list = []
     if args.only != "fig2":
