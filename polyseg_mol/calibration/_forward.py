@@ -39,6 +39,14 @@ The error test covers the sensitivities with the same ``rtol``/``atol`` as
 the state, so they converge to the derivatives of the continuous-in-time
 solution as the tolerances fall.
 
+A limiter with kinks (SuperBee, the paper's) makes ``f_y`` jump where a
+face changes branch, so the sensitivities' right-hand side is discontinuous
+in time there and CVODE takes many more steps than for the state alone (a
+smooth limiter, ``vanalbada``, takes far fewer).  Where a class's volume
+fraction has decayed to round-off level (a pure layer without diffusion),
+the branch is decided by round-off, and the steps may collapse: the run
+then fails with a :class:`~polyseg_mol.SolverError`.
+
 The solver is stepped one internal step at a time toward the scene's
 ``t_end`` without a stop time, and each output is interpolated inside the
 step that passes it: the internal steps do not depend on the output times,
