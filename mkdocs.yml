@@ -57,6 +57,7 @@ nav:
   - CLI: cli.md
   - Integrators: integrators.md
   - Studies: studies.md
+  - Calibration: calibration.md
   - Verification: verification.md
   - Performance: performance.md
   - Extending: extending.md
