@@ -38,7 +38,7 @@ import numpy as np
 from .._run import run
 from ..errors import SolverError
 from ..model._jax import jax_modules
-from ._forward import augmented_rhs, interleave, split
+from ._forward import augmented_rhs, integrate, interleave, split
 
 #: each run samples the trajectory at ``t + k SAMPLE_RTOL max(t, 1)``, ``|k| <= SAMPLES``
 SAMPLE_RTOL, SAMPLES = 1e-6, 4
@@ -99,16 +99,14 @@ def _locate(problem, scheme, tol, settings) -> tuple[float, dict]:
     return float(result.t_steady), result.stats
 
 
-def crossing(problem, module, scheme: str, tol: float, settings: dict):
+def crossing(problem, scheme: str, tol: float, settings: dict):
     """The segregation time ``t*`` of ``problem`` and ``dt*/dp`` for its parameters.
 
     Parameters
     ----------
     problem : Problem
-    module : module
-        The engine: ``module.integrate(problem, scheme, t_eval, settings) -> Trajectory``.
     scheme : str
-        The engine's scheme (``"cvode"``, ``"tvd-ssprk3"``, ...), also the plain method that locates ``t*``.
+        ``"cvode"``, also the plain method that locates ``t*``.
     tol : float
         The criterion's threshold.
     settings : dict
@@ -140,7 +138,7 @@ def crossing(problem, module, scheme: str, tol: float, settings: dict):
     for _ in range(MAX_NEWTON):
         spacing = SAMPLE_RTOL * max(t, 1.0)
         times = np.unique(np.clip(t + spacing * np.arange(-SAMPLES, SAMPLES + 1), 0.0, t_end))
-        trajectory = module.integrate(problem, scheme, times, settings)
+        trajectory = integrate(problem, scheme, times, settings)
         stats["runs"] += 1
         for key in SUM_KEYS:
             stats[key] += trajectory.stats.get(key) or 0

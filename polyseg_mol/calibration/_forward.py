@@ -67,7 +67,7 @@ from ..integrators.sundials._common import SUGGESTIONS, build_quietly
 from ..linalg._jacobian import half_bandwidth, structure
 from ..linalg._preconditioner import ROOT_EPS
 from ..model._jax import jax_modules
-from ._sensitivity import Trajectory
+from ._trajectory import Trajectory
 
 METHOD = "cvode"
 PROGRAM = "forward-sensitivity"

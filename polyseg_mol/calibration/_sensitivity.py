@@ -22,32 +22,26 @@ from __future__ import annotations
 
 import importlib
 from dataclasses import dataclass, field
-from typing import NamedTuple
 
 import numpy as np
 
 from .._run import _output_times, check_positive, check_scene
 from ._parameters import Problem, problem_of
+from ._trajectory import Trajectory
 
 QUANTITIES = ("phi", "sbar", "segregation_time")
 #: method -> (engine module, the scheme it runs)
 ENGINES = {"cvode": ("._forward", "cvode"),
            **{name: ("._tvd_ad", name) for name in ("tvd", "tvd-ssprk2", "tvd-ssprk3")},
            **{f"{name}-jax": ("._tvd_ad", name) for name in ("tvd", "tvd-ssprk2", "tvd-ssprk3")}}
+#: engine module -> the module of its segregation time's derivative (a TVD scheme's own crossing, differentiated
+#: with its run; cvode's by the implicit-function theorem)
+CROSSINGS = {"._forward": "._crossing", "._tvd_ad": "._tvd_ad"}
 DEFAULT_RTOL, DEFAULT_ATOL = 1e-8, 1e-10
 
 
-class Trajectory(NamedTuple):
-    """What an engine returns: the state and its tangents at the output times."""
-
-    t: np.ndarray  #: (nt,)
-    y: np.ndarray  #: (nt, N)
-    s: np.ndarray  #: (P, nt, N): d y / d parameter k
-    stats: dict
-
-
 def engine(method: str):
-    """The engine module of ``method`` (its ``integrate(problem, scheme, t_eval, settings)``)."""
+    """The engine module of ``method`` (its ``integrate(problem, scheme, t_eval, settings)``) and its scheme."""
     if method not in ENGINES:
         raise ValueError(f"method: derivatives are computed for {', '.join(ENGINES)}; got {method!r}")
     module, scheme = ENGINES[method]
@@ -200,12 +194,8 @@ def sensitivity(scene, params=("C", "D"), *, method: str = "tvd-ssprk3", quantit
     values = {p.name: p.value(scene) for p in problem.params}
     if quantity == "segregation_time":
         tol = check_positive("tol", tol)
-        if hasattr(module, "crossing"):  # the scheme's own discrete crossing, differentiated with it
-            t_star, dt_star, stats = module.crossing(problem, scheme, tol, settings)
-        else:
-            from ._crossing import crossing
-
-            t_star, dt_star, stats = crossing(problem, module, scheme, tol, settings)
+        crossing = importlib.import_module(CROSSINGS[ENGINES[method][0]], __package__).crossing
+        t_star, dt_star, stats = crossing(problem, scheme, tol, settings)
         return Sensitivity(scene=scene, quantity=quantity, params=problem.names, values=values, method=method,
                            t=np.array([t_star]), value=np.asarray(t_star), derivatives=np.asarray(dt_star),
                            stats=stats)

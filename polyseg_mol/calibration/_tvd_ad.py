@@ -26,7 +26,7 @@ from ..integrators._tvd_jax import TvdSsprk3Jax
 from ..integrators._tvd_program import EXPLICIT_COST, NONFINITE, OK, TOO_MANY_STEPS, whole_run
 from ..model._jax import jax_modules
 from ..model._model import Model
-from ._sensitivity import Trajectory
+from ._trajectory import Trajectory
 
 STAGES = {"tvd": EULER, "tvd-ssprk2": SSPRK2, "tvd-ssprk3": SSPRK3}
 #: steps a differentiated run may take: the compiled schemes' default budget
