@@ -33,10 +33,13 @@ PROGRESS_EVERY = 200  # steps between progress reports
 CHECK_EVERY = 20_000  # steps between checks of the predicted cost
 
 
-def _build(model, stages, has_steady):
-    """The AOT-compiled evaluation and advance of ``stages`` for ``model``'s skeleton;
-    both take the model's parameters as first argument."""
-    jax, jnp = jax_modules()
+def stage_functions(model, stages, has_steady):
+    """``(L, step)`` of ``stages`` traced on ``model``'s skeleton, both of the parameters ``p`` first.
+
+    ``L(p, u)`` is ``(dphi, rate, criterion)`` (the criterion NaN without ``has_steady``);
+    ``step(p, phi, dphi, dt)`` the Shu-Osher step from ``phi`` whose tendency ``dphi`` is known.
+    """
+    _, jnp = jax_modules()
 
     def L(p, u):
         m = model.bind(p, jnp)
@@ -50,6 +53,15 @@ def _build(model, stages, has_steady):
             du, _, _ = L(p, u)
             u = a * phi + b * (u + dt * du)
         return u
+
+    return L, step
+
+
+def _build(model, stages, has_steady):
+    """The AOT-compiled evaluation and advance of ``stages`` for ``model``'s skeleton;
+    both take the model's parameters as first argument."""
+    jax, jnp = jax_modules()
+    L, step = stage_functions(model, stages, has_steady)
 
     def advance(p, phi, dphi, rate, crit, t, t_stop, cfl, budget, tol):
         """Step from ``phi`` (its tendency, rate and criterion known) until ``t_stop``, the

@@ -30,9 +30,8 @@ then ``phi_steady``.
 
 from __future__ import annotations
 
-from ..model._diagnostics import steady_criterion
 from ..model._jax import jax_modules
-from ._tvd_jax import CHECK_EVERY
+from ._tvd_jax import CHECK_EVERY, stage_functions
 
 #: ``status`` of a run: finished, the state became non-finite, ``max_steps`` reached before ``t_end``,
 #: the predicted cost above ``max_steps``
@@ -64,18 +63,7 @@ def whole_run(model, stages, has_steady):
     jax, jnp = jax_modules()
     shape = (model.nz, model.ns)
 
-    def L(p, u):
-        m = model.bind(p, jnp)
-        dphi, rate = m.tendency_and_rate(u, jnp)
-        crit = steady_criterion(m, dphi, jnp) if has_steady else jnp.float64(jnp.nan)
-        return dphi, jnp.asarray(rate, dtype=jnp.float64), crit
-
-    def step(p, phi, dphi, dt):
-        u = phi + dt * dphi
-        for a, b, _ in stages[1:]:
-            du, _, _ = L(p, u)
-            u = a * phi + b * (u + dt * du)
-        return u
+    L, step = stage_functions(model, stages, has_steady)
 
     def run(p, y0, t_eval, t_end, cfl, max_steps, steady_tol, separated_rate):
         tol = jnp.asarray(steady_tol, dtype=jnp.float64)
