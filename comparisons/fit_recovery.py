@@ -109,11 +109,30 @@ def coverage(args, base, table):
           f"{cost[:, 1].mean():.1f}, nfev mean {cost[:, 2].mean():.1f}, njev mean {cost[:, 3].mean():.1f}, wall "
           f"mean {cost[:, 4].mean():.2f} s; converged {int(cost[:, 5].sum())}/{args.seeds}; chi2/dof mean "
           f"{cost[:, 6].mean():.3f}")
+    linearised(args, base)
     f = pm.fit(base, noisy(table, 0), ("C", "D"), convention="fraction", level=LEVEL, profile=True, **settings(args))
     print("seed 0 with profile=True:")
     print(f.summary())
     print(f"profile cost: {f.stats['profile']['refits']} refits, {f.stats['profile']['solves']} solves, "
           f"{f.stats['profile_time']:.1f} s")
+
+
+def linearised(args, base, others=10_000):
+    """The coverage the linearised estimator ``(J^T J)^-1 J^T eps`` gives on the same noise seeds, and on
+    ``others`` more: how much of the seeds' coverage is the seeds' own chance."""
+    scene = base.replace(**TRUTH)
+    sens = pm.sensitivity(scene, ("C", "D"), t_eval=TIMES, **settings(args))
+    w = pm.Model.from_scene(scene).sizes.w
+    J = (sens.derivatives * w).reshape(2, -1).T / SIGMA
+    cov = np.linalg.inv(J.T @ J)
+    gain, se = cov @ J.T, np.sqrt(np.diag(cov))
+    z_cut = 1.959963984540054  # the 97.5 % normal quantile
+    for label, seeds in ((f"the same {args.seeds} seeds", range(args.seeds)),
+                         (f"{others} other seeds", range(10**6, 10**6 + others))):
+        z = np.array([gain @ np.random.default_rng(seed).normal(0.0, 1.0, J.shape[0]) for seed in seeds]) / se
+        shares = ", ".join(f"{n} {100 * np.mean(np.abs(z[:, k]) < z_cut):.1f}% (z std {z[:, k].std(ddof=1):.3f})"
+                           for k, n in enumerate(TRUTH))
+        print(f"linearised estimator at the truth, {label}: intervals cover {shares}")
 
 
 def bound(args, base):
