@@ -220,7 +220,7 @@ def test_cvode_sensitivities_recover_C_and_D():
     t, z, s = np.meshgrid(run.t, run.z, run.s, indexing="ij")
     phi = run.phi.ravel() + np.random.default_rng(2).normal(0.0, SIGMA, run.phi.size)
     frame = pd.DataFrame({"t": t.ravel(), "z": z.ravel(), "size": s.ravel(), "phi": phi, "sigma": SIGMA})
-    f = pm.fit(BI, frame, ("C", "D"), rtol=1e-6, atol=1e-8)  # discrete sizes: no convention needed
+    f = pm.fit(BI, frame, ("C", "D"), method="cvode", rtol=1e-6, atol=1e-8)  # discrete sizes: no convention needed
     assert f.success and f.method == "cvode" and f.result.method == "cvode"
     for name, value in (("C", 0.3), ("D", 0.006)):
         assert abs(f.estimates[name] - value) < 4 * f.stderr[name]
