@@ -34,10 +34,11 @@ CHECK_EVERY = 20_000  # steps between checks of the predicted cost
 
 
 def stage_functions(model, stages, has_steady):
-    """``(L, step)`` of ``stages`` traced on ``model``'s skeleton, both of the parameters ``p`` first.
+    """``(L, step, landing)`` of ``stages`` traced on ``model``'s skeleton, both of the parameters ``p`` first.
 
     ``L(p, u)`` is ``(dphi, rate, criterion)`` (the criterion NaN without ``has_steady``);
-    ``step(p, phi, dphi, dt)`` the Shu-Osher step from ``phi`` whose tendency ``dphi`` is known.
+    ``step(p, phi, dphi, dt)`` the Shu-Osher step from ``phi`` whose tendency ``dphi`` is known;
+    ``landing(t, rate, cfl, t_stop)`` the step's size, the time it reaches and whether it lands on ``t_stop``.
     """
     _, jnp = jax_modules()
 
@@ -54,14 +55,21 @@ def stage_functions(model, stages, has_steady):
             u = a * phi + b * (u + dt * du)
         return u
 
-    return L, step
+    def landing(t, rate, cfl, t_stop):
+        """``(dt, t_new, land)``: the step ``cfl / rate``, shortened to land on ``t_stop``."""
+        dt = jnp.where(rate == 0, jnp.inf, cfl / jnp.where(rate == 0, 1.0, rate))
+        land = (t + dt >= t_stop) | ~jnp.isfinite(dt)
+        dt = jnp.where(land, t_stop - t, dt)
+        return dt, jnp.where(land, t_stop, t + dt), land
+
+    return L, step, landing
 
 
 def _build(model, stages, has_steady):
     """The AOT-compiled evaluation and advance of ``stages`` for ``model``'s skeleton;
     both take the model's parameters as first argument."""
     jax, jnp = jax_modules()
-    L, step = stage_functions(model, stages, has_steady)
+    L, step, landing = stage_functions(model, stages, has_steady)
 
     def advance(p, phi, dphi, rate, crit, t, t_stop, cfl, budget, tol):
         """Step from ``phi`` (its tendency, rate and criterion known) until ``t_stop``, the
@@ -70,11 +78,7 @@ def _build(model, stages, has_steady):
             return (c["t"] < t_stop) & (c["steps"] < budget) & ~(c["crit"] <= tol) & ~c["bad"]
 
         def body(c):
-            rate = c["rate"]
-            dt = jnp.where(rate == 0, jnp.inf, cfl / jnp.where(rate == 0, 1.0, rate))
-            land = (c["t"] + dt >= t_stop) | ~jnp.isfinite(dt)
-            dt = jnp.where(land, t_stop - c["t"], dt)
-            t_new = jnp.where(land, t_stop, c["t"] + dt)
+            dt, t_new, _ = landing(c["t"], c["rate"], cfl, t_stop)
             phi = step(p, c["phi"], c["dphi"], dt)
             dphi, rate, crit = L(p, phi)
             return dict(t=t_new, phi=phi, dphi=dphi, rate=rate, crit=crit, prev_t=c["t"],

@@ -63,7 +63,7 @@ def whole_run(model, stages, has_steady):
     jax, jnp = jax_modules()
     shape = (model.nz, model.ns)
 
-    L, step = stage_functions(model, stages, has_steady)
+    L, step, landing = stage_functions(model, stages, has_steady)
 
     def run(p, y0, t_eval, t_end, cfl, max_steps, steady_tol, separated_rate):
         tol = jnp.asarray(steady_tol, dtype=jnp.float64)
@@ -88,11 +88,7 @@ def whole_run(model, stages, has_steady):
                 return (c["status"] == OK) & ~c["steady"] & (c["t"] < t_stop) & ~new_call
 
             def body(c):
-                rate = c["rate"]
-                dt = jnp.where(rate == 0, jnp.inf, cfl / jnp.where(rate == 0, 1.0, rate))
-                land = (c["t"] + dt >= t_stop) | ~jnp.isfinite(dt)
-                dt = jnp.where(land, t_stop - c["t"], dt)
-                t_new = jnp.where(land, t_stop, c["t"] + dt)
+                dt, t_new, land = landing(c["t"], c["rate"], cfl, t_stop)
                 phi = step(p, c["phi"], c["dphi"], dt)
                 dphi, rate, crit = L(p, phi)
                 steps, chunk = c["steps"] + 1, c["chunk"] + 1
