@@ -141,6 +141,8 @@ def test_compiled_lu_equals_lapack_to_round_off(nz, lanes):
     factors, ok = banded.numba_factor(bands, gamma)
     assert ok
     x = banded.numba_solve(factors, r, w)
+    for chunks in (2, 3):  # split between threads: the same numbers
+        np.testing.assert_array_equal(banded.numba_solve(factors, r, w, chunks=chunks), x)
     rz = r.reshape(nz, lanes - 1)
     lapack = banded.lapack_solve(banded.lapack_factor(_p(bands, gamma)), np.concatenate([rz, (rz @ w)[:, None]], 1))
     want = _with_sums(lapack, w)

@@ -23,7 +23,7 @@ import polyseg_mol as pm
 from polyseg_mol import LIMITERS, Model, Scene
 from polyseg_mol.integrators import _backend
 from polyseg_mol.model import PROFILES, TERMS, _numba
-from polyseg_mol.model._numba import NumbaRHS, numba_rhs
+from polyseg_mol.model._numba import NumbaRHS, kernels, numba_rhs
 
 TOL = 1e-13
 
@@ -134,7 +134,25 @@ def test_the_fused_step_and_jacobian_vector_product_repeat_the_kernel_calls_bit_
     for a in (y, fy, v):  # read-only, as CVODE passes them (one compiled signature)
         a.setflags(write=False)
     fused, plain = difference_quotient(f), difference_quotient(lambda x, t: f(x))
-    np.testing.assert_array_equal(fused(y, fy, v, 0.0), plain(y, fy, v, 0.0))
+    assert fused is not plain and f.product_fused
+    # the kernel's sigma is sqrt(eps) (1 + |y|) / |v| with its own sums; with that sigma, the numpy expressions
+    module, outs = kernels(), {}
+    for chunks in (1, 2):  # one thread, and the kernel split between threads
+        out = outs[chunks] = np.empty(y.size)
+        if chunks == 1:
+            sigma = module.difference_quotient(y, fy, v, out, *f._args)
+        else:
+            sigma = module.difference_quotient_parallel(y, fy, v, out, *f._args, chunks)
+        assert sigma == pytest.approx(module.ROOT_EPS * (1 + np.linalg.norm(y)) / np.linalg.norm(v), rel=1e-15)
+        np.testing.assert_array_equal(out, (f(v * sigma + y) - fy) / sigma)
+    assert not f.parallel
+    np.testing.assert_array_equal(fused(y, fy, v, 0.0), outs[1])
+    # against numpy's norms: the product moves by what the last bits of sigma do to a difference quotient
+    np.testing.assert_allclose(fused(y, fy, v, 0.0), plain(y, fy, v, 0.0), rtol=0,
+                               atol=1e-6 * np.max(np.abs(plain(y, fy, v, 0.0))))
+    zero = np.zeros(y.size)
+    zero.setflags(write=False)
+    np.testing.assert_array_equal(fused(y, fy, zero, 0.0), np.zeros(y.size))
 
 
 def test_what_the_kernel_does_not_compute_keeps_numpy(caplog):

@@ -130,7 +130,7 @@ FACTOR_ROWS = 5  # rows of a factor array: l1, l2, 1/u0, u1, u2
 def numba_kernels():
     from . import _banded_numba  # imports numba
 
-    return _banded_numba.factor_kernel, _banded_numba.solve_kernel
+    return _banded_numba.factor_kernel, _banded_numba.solve_kernel, _banded_numba.solve_kernel_parallel
 
 
 def numba_factor(bands, gamma, out=None):
@@ -146,7 +146,7 @@ def numba_factor(bands, gamma, out=None):
     return f, bool(ok)
 
 
-def numba_solve(factors, r, w, work=None, out=None):
+def numba_solve(factors, r, w, work=None, out=None, chunks=1):
     """``x`` of :func:`numba_factor`'s system for the flat right-hand side ``r`` (``k = i*ns + j``).
 
     The last of the ``lanes = ns + 1`` lanes solves for the cell sums
@@ -154,7 +154,8 @@ def numba_solve(factors, r, w, work=None, out=None):
     by one amount so that their ``w``-sum is that solution (the cell-sum
     correction of :meth:`~polyseg_mol.linalg._preconditioner.SeparablePreconditioner.solve`).
     ``work`` is scratch of shape ``(nz + 4, lanes)``, ``out`` the flat result;
-    both are made when not given.
+    both are made when not given.  ``chunks > 1`` splits the work between
+    numba's threads (the same numbers).
     """
     nz, lanes = factors.shape[0] - 2, factors.shape[2]
     n = nz * (lanes - 1)
@@ -163,7 +164,10 @@ def numba_solve(factors, r, w, work=None, out=None):
     r, w = read_only(r), read_only(w)
     if r.shape != (n,) or w.shape != (lanes - 1,):
         raise ValueError(f"r, w: shapes {r.shape}, {w.shape}; the factors need ({n},), ({lanes - 1},)")
-    numba_kernels()[1](r, w, factors, work, out)
+    if chunks > 1:
+        numba_kernels()[2](r, w, factors, work, out, chunks)
+    else:
+        numba_kernels()[1](r, w, factors, work, out)
     return out
 
 
@@ -185,15 +189,21 @@ def read_only(a):
     return a
 
 
-def numba_ready() -> bool:
-    """Whether :func:`numba_warm` has run in this process (without importing numba)."""
-    return numba_warm.cache_info().currsize > 0
+_warmed = set()  # the chunked (True) or serial (False) solves numba_warm has run in this process
 
 
-@functools.cache
-def numba_warm() -> None:
-    """Compile :func:`numba_factor`'s and :func:`numba_solve`'s kernels, or load them from numba's disk
-    cache, once per process: a caller times this as compilation."""
+def numba_ready(parallel: bool = False) -> bool:
+    """Whether :func:`numba_warm` has run for ``parallel`` in this process (without importing numba)."""
+    return parallel in _warmed
+
+
+def numba_warm(parallel: bool = False) -> None:
+    """Compile :func:`numba_factor`'s and :func:`numba_solve`'s kernels (its solve split between threads
+    where ``parallel``), or load them from numba's disk cache, once per process: a caller times this as
+    compilation."""
+    if parallel in _warmed:
+        return
     bands = np.zeros((2 * HALF_WIDTH + 1, 3, 2))
     factors, _ = numba_factor(bands, 0.5)
-    numba_solve(factors, np.ones(3), np.ones(1))
+    numba_solve(factors, np.ones(3), np.ones(1), chunks=2 if parallel else 1)
+    _warmed.add(parallel)

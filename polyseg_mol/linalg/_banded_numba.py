@@ -31,6 +31,7 @@ from ..model._numba_setup import disk_cache
 CACHE = disk_cache()
 
 jit = numba.njit(cache=CACHE, error_model="numpy", nogil=True)
+parallel_jit = numba.njit(cache=CACHE, error_model="numpy", nogil=True, parallel=True)
 
 
 @jit
@@ -100,3 +101,47 @@ def solve_kernel(r, w, f, work, out):
         o = out[i * ns:(i + 1) * ns]
         for j in range(ns):
             o[j] = x[j] - shift
+
+
+@jit
+def _sweep_lanes(f, work, j0, j1):
+    """The forward and backward sweeps of lanes ``j0 .. j1 - 1`` in ``work``, whose rows ``2 .. nz + 1``
+    hold the right-hand sides on entry and the solutions on return."""
+    nz = f.shape[0] - 2
+    for i in range(nz):
+        fi, ym1, ym2, y = f[i + 2], work[i + 1], work[i], work[i + 2]
+        for j in range(j0, j1):
+            y[j] = y[j] - fi[0, j] * ym1[j] - fi[1, j] * ym2[j]
+    for i in range(nz - 1, -1, -1):
+        fi, xp1, xp2, x = f[i + 2], work[i + 3], work[i + 4], work[i + 2]
+        for j in range(j0, j1):
+            x[j] = (x[j] - fi[3, j] * xp1[j] - fi[4, j] * xp2[j]) * fi[2, j]
+
+
+@parallel_jit
+def solve_kernel_parallel(r, w, f, work, out, chunks):
+    """:func:`solve_kernel` with the lanes split into ``chunks`` ranges for numba's threads: the cells'
+    right-hand sides and sums, the sweeps of each range of lanes, and the shifted rows are three passes,
+    each split between the threads (the same operations on each entry)."""
+    nz, lanes = f.shape[0] - 2, f.shape[2]
+    ns = lanes - 1
+    wsum = 0.0
+    for j in range(ns):
+        wsum += w[j]
+    work[:2] = 0.0
+    work[nz + 2:] = 0.0
+    for c in numba.prange(chunks):
+        for i in range(c * nz // chunks, (c + 1) * nz // chunks):
+            ri, y = r[i * ns:(i + 1) * ns], work[i + 2]
+            for j in range(ns):
+                y[j] = ri[j]
+            y[ns] = wdot(w, ri, ns)
+    for c in numba.prange(chunks):
+        _sweep_lanes(f, work, c * lanes // chunks, (c + 1) * lanes // chunks)
+    for c in numba.prange(chunks):
+        for i in range(c * nz // chunks, (c + 1) * nz // chunks):
+            x = work[i + 2]
+            shift = (wdot(x, w, ns) - x[ns]) / wsum
+            o = out[i * ns:(i + 1) * ns]
+            for j in range(ns):
+                o[j] = x[j] - shift

@@ -16,6 +16,7 @@ import functools
 import numpy as np
 
 from ..model._jax import compiled, jax_modules
+from ..model._numba import PARALLEL_FROM_UNKNOWNS
 from ..model._numba import installed as numba_installed
 from ..model._operators import divergence
 from . import _banded as banded
@@ -102,9 +103,15 @@ class SeparablePreconditioner:
             compiled_loops = backend == "numba" or n >= COMPILED_FROM_UNKNOWNS
         #: whether P is factored and solved by the compiled loops (else the scans, or LAPACK)
         self.compiled_loops = bool(compiled_loops) and backend != "jax" and numba_installed()
+        #: ranges the compiled solve splits its work into for numba's threads (1: one thread)
+        self.chunks = 1
         if self.compiled_loops:
             self._lu = np.empty((self.nz + 2, banded.FACTOR_ROWS, self.ns + 1))  # numba_factor's
             self._work = np.empty((self.nz + 4, self.ns + 1))  # numba_solve's scratch
+            if n >= PARALLEL_FROM_UNKNOWNS:
+                import numba
+
+                self.chunks = numba.get_num_threads()
         # J_sep[(i, j), (i + d, j)] goes to bands[d + 2, i, j]; lane ns is the cell-sum operator.
         # Band d of cell i is column (i + d) % period of the cell's rows of J_sep seeds.
         self._bands = np.zeros((2 * banded.HALF_WIDTH + 1, self.nz, self.ns + 1))
@@ -130,13 +137,14 @@ class SeparablePreconditioner:
     @property
     def needs_compiling(self) -> bool:
         """Whether :meth:`compile` has work to do: compiled loops not yet loaded in this process."""
-        return self.compiled_loops and not (banded.numba_ready() and (self._kernel_rhs is None or _separable_ready))
+        return self.compiled_loops and not (banded.numba_ready(self.chunks > 1) and
+                                            (self._kernel_rhs is None or _separable_ready))
 
     def compile(self, y):
         """Compile the compiled loops this preconditioner uses, or load them from numba's disk cache
         (a set-up at ``y`` for ``J_sep``'s): what a caller times as compilation, once per process."""
         global _separable_ready
-        banded.numba_warm()
+        banded.numba_warm(self.chunks > 1)
         if self._kernel_rhs is not None:
             self.setup(y)
             self.n_setups -= 1
@@ -200,7 +208,7 @@ class SeparablePreconditioner:
         elif self.backend == "jax":
             z = np.asarray(_apply_kernel()(self._factors, rvec, self._w_device))
         else:
-            return banded.numba_solve(self._factors, rvec, self._w, self._work, out)
+            return banded.numba_solve(self._factors, rvec, self._w, self._work, out, self.chunks)
         if out is None:
             return z
         out[:] = z
@@ -213,7 +221,14 @@ class SeparablePreconditioner:
         so that the compiled loops are called without checking them again."""
         if not self.compiled_loops:
             return lambda rvec, out: self.solve(rvec, out=out)
-        kernel, w, work = banded.numba_kernels()[1], banded.read_only(self._w), self._work
+        w, work, chunks = banded.read_only(self._w), self._work, self.chunks
+        if chunks > 1:
+            parallel = banded.numba_kernels()[2]
+
+            def kernel(rvec, w, factors, work, out):
+                parallel(rvec, w, factors, work, out, chunks)
+        else:
+            kernel = banded.numba_kernels()[1]
 
         def solve(rvec, out):
             if self._pivoted is None:

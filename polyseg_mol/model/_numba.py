@@ -110,7 +110,8 @@ class NumbaRHS:
         module = kernels()
         self.parallel = model.n_unknowns >= PARALLEL_FROM_UNKNOWNS and module.numba.config.NUMBA_NUM_THREADS > 1
         self._kernel = module.tendency_parallel if self.parallel else module.tendency
-        self._step, self._dq = module.shu_osher_step, module.difference_quotient
+        self._step = module.shu_osher_step
+        self._dq = module.difference_quotient_parallel if self.parallel else module.difference_quotient
         self._numba = module.numba
 
     @property
@@ -154,15 +155,44 @@ class NumbaRHS:
         return not (self.parallel or self.empty)
 
     @property
+    def product_fused(self) -> bool:
+        """Whether :meth:`difference_quotient` serves this model (one with a term; on numba's threads
+        where the tendency is split between them)."""
+        return not self.empty
+
+    @property
     def difference_quotient_compiled(self) -> bool:
         """Whether :meth:`difference_quotient`'s kernel is compiled (or loaded from the disk cache)."""
         return bool(self._dq.signatures)
 
-    def difference_quotient(self, y, fy, v, sigma, out):
-        """``(f(y + sigma v) - fy) / sigma`` into ``out`` (flat float64 arrays, ``out`` writable) on the
-        kernel, the operations of the numpy expressions; only where :attr:`fused`.  The kernel is
-        compiled for each combination of read-only and writable inputs it sees."""
-        self._dq(y, fy, v, sigma, out, *self._args)
+    def difference_quotient(self, y, fy, v, out):
+        """``(f(y + sigma v) - fy) / sigma`` into ``out`` (flat float64 arrays, ``out`` writable), ``fy``
+        the tendency of ``y`` and ``sigma = sqrt(eps) (1 + |y|) / |v|`` (2-norms; ``out = 0`` where
+        ``v = 0``), on the kernel in one call, the norms summed there too (no BLAS call, whose threads
+        would compete with numba's); only where :attr:`product_fused`.  The kernel is compiled for each
+        combination of read-only and writable inputs it sees."""
+        if self.parallel:
+            self._dq(y, fy, v, out, *self._args, self._numba.get_num_threads())
+        else:
+            self._dq(y, fy, v, out, *self._args)
+        return out
+
+    @property
+    def read_only_compiled(self) -> bool:
+        """Whether :meth:`into`'s kernel for a read-only state is compiled (or loaded from the disk cache)."""
+        return any(not sig[0].mutable for sig in self._kernel.signatures)
+
+    def into(self, y, out):
+        """The flat tendency of the flat float64 state ``y`` into the flat writable ``out``, with no
+        array made: for a caller that passes the same kinds of array every call (CVODE's right-hand
+        side: ``y`` read-only).  The kernel is compiled for each combination it sees."""
+        if self.empty:
+            out[:] = 0.0
+        elif self.parallel:
+            self._kernel(y.reshape(self.shape), out.reshape(self.shape), *self._args,
+                         self._numba.get_num_threads())
+        else:
+            self._kernel(y.reshape(self.shape), out.reshape(self.shape), *self._args)
         return out
 
     def step(self, phi, dphi, dt, stages, out=None, dout=None, work=None):

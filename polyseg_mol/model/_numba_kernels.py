@@ -38,8 +38,8 @@ from ._numba_setup import FLUX_CODES, SHEAR_CODES
 from ._shear import Bagnold
 from ._terms import TINY_FACE_MASS
 
-__all__ = ["BAGNOLD", "CACHE", "CONSISTENT", "_reconstruct", "_split", "difference_quotient", "shu_osher_step",
-           "tendency", "tendency_parallel"]
+__all__ = ["BAGNOLD", "CACHE", "CONSISTENT", "_reconstruct", "_split", "difference_quotient",
+           "difference_quotient_parallel", "shu_osher_step", "tendency", "tendency_parallel"]
 
 CONSISTENT = FLUX_CODES["consistent"]
 BAGNOLD = SHEAR_CODES[Bagnold]
@@ -270,14 +270,50 @@ def tendency_parallel(phi, out, codes, C, D, dz, table, s, w, ws, wr, rho, kappa
 
 # -- the Jacobian-vector product of cvode-gmres (polyseg_mol.integrators.sundials._cvode_linear) ---------
 
+#: the relative perturbation of the difference quotient, sqrt(eps)
+ROOT_EPS = float(np.sqrt(np.finfo(np.float64).eps))
+
 
 @jit
-def difference_quotient(y, fy, v, sigma, out, codes, C, D, dz, table, s, w, ws, wr, rho, kappa, order, inverse,
-                        wk0, wk1):
-    """``(f(y + sigma v) - fy) / sigma`` into ``out``, all flat, ``fy`` the tendency of ``y``; the numpy
-    expressions' operations in their order, with the tendency on the kernel, in one call."""
+def _perturbation(yy, vv):
+    """``sigma = sqrt(eps) (1 + |y|) / |v|`` from ``|y|^2`` and ``|v|^2`` (0 where ``v = 0``)."""
+    return 0.0 if vv == 0.0 else ROOT_EPS * (1.0 + np.sqrt(yy)) / np.sqrt(vv)
+
+
+@jit
+def _squares(y, v, k0, k1):
+    """``(sum y_k^2, sum v_k^2)`` over ``k0 .. k1 - 1``, each in four interleaved chains."""
+    y0 = y1 = y2 = y3 = 0.0
+    v0 = v1 = v2 = v3 = 0.0
+    k = k0
+    while k + 4 <= k1:
+        y0 = fma(y[k], y[k], y0)
+        y1 = fma(y[k + 1], y[k + 1], y1)
+        y2 = fma(y[k + 2], y[k + 2], y2)
+        y3 = fma(y[k + 3], y[k + 3], y3)
+        v0 = fma(v[k], v[k], v0)
+        v1 = fma(v[k + 1], v[k + 1], v1)
+        v2 = fma(v[k + 2], v[k + 2], v2)
+        v3 = fma(v[k + 3], v[k + 3], v3)
+        k += 4
+    for m in range(k, k1):
+        y0 = fma(y[m], y[m], y0)
+        v0 = fma(v[m], v[m], v0)
+    return (y0 + y2) + (y1 + y3), (v0 + v2) + (v1 + v3)
+
+
+@jit
+def difference_quotient(y, fy, v, out, codes, C, D, dz, table, s, w, ws, wr, rho, kappa, order, inverse, wk0, wk1):
+    """``(f(y + sigma v) - fy) / sigma`` into ``out``, all flat, ``fy`` the tendency of ``y``, with
+    ``sigma = sqrt(eps) (1 + |y|) / |v|`` (2-norms; ``out = 0`` where ``v = 0``), in one call with the
+    tendency on the kernel; returns ``sigma``."""
     ns = s.size
     nz = y.size // ns
+    yy, vv = _squares(y, v, 0, y.size)
+    sigma = _perturbation(yy, vv)
+    if sigma == 0.0:
+        out[:] = 0.0
+        return sigma
     u = np.empty(y.size)
     for k in range(y.size):
         u[k] = v[k] * sigma + y[k]
@@ -285,6 +321,38 @@ def difference_quotient(y, fy, v, sigma, out, codes, C, D, dz, table, s, w, ws, 
              inverse, wk0, wk1)
     for k in range(y.size):
         out[k] = (out[k] - fy[k]) / sigma
+    return sigma
+
+
+@numba.njit(cache=CACHE, fastmath=False, error_model="numpy", parallel=True)
+def difference_quotient_parallel(y, fy, v, out, codes, C, D, dz, table, s, w, ws, wr, rho, kappa, order,
+                                 inverse, wk0, wk1, chunks):
+    """:func:`difference_quotient` with the state's entries and the cells split into ``chunks`` ranges
+    for numba's threads (:func:`tendency_parallel`); the norms sum the ranges' partial sums in order."""
+    ns = s.size
+    nz = y.size // ns
+    n = y.size
+    parts = np.zeros((chunks, 2))
+    for c in numba.prange(chunks):
+        parts[c, 0], parts[c, 1] = _squares(y, v, c * n // chunks, (c + 1) * n // chunks)
+    yy = vv = 0.0
+    for c in range(chunks):
+        yy += parts[c, 0]
+        vv += parts[c, 1]
+    sigma = _perturbation(yy, vv)
+    if sigma == 0.0:
+        out[:] = 0.0
+        return sigma
+    u = np.empty(n)
+    for c in numba.prange(chunks):
+        for k in range(c * n // chunks, (c + 1) * n // chunks):
+            u[k] = v[k] * sigma + y[k]
+    tendency_parallel(u.reshape((nz, ns)), out.reshape((nz, ns)), codes, C, D, dz, table, s, w, ws, wr, rho, kappa,
+                      order, inverse, wk0, wk1, chunks)
+    for c in numba.prange(chunks):
+        for k in range(c * n // chunks, (c + 1) * n // chunks):
+            out[k] = (out[k] - fy[k]) / sigma
+    return sigma
 
 
 # -- one step of the explicit schemes (polyseg_mol.integrators._tvd) -------------------------------------

@@ -76,17 +76,24 @@ def difference_quotient(f, run=None, y0=None):
     relative ``sqrt(eps)``, which balances truncation and round-off for a
     smooth ``f``.  ``out``, when given, receives the product (no array is
     made for it); the values are the same either way.  Where ``f`` is the
-    numba kernel's (:class:`~polyseg_mol.model._numba.NumbaRHS`) and serves
-    the model in one thread, the perturbation, the call and the quotient
-    are one compiled call, compiled (or loaded from the disk cache) with
-    ``run`` timing it as ``"numba jvp"`` for CVODE's argument types (its
-    inputs read-only) on ``y0``; the same numbers either way.
+    numba kernel's (:class:`~polyseg_mol.model._numba.NumbaRHS`), the norms,
+    the perturbation, the call and the quotient are one compiled call (split
+    between numba's threads where the kernel's tendency is), compiled (or
+    loaded from the disk cache) with ``run`` timing it as ``"numba jvp"``
+    for CVODE's argument types (its inputs read-only) on ``y0``; its norms
+    are summed in another order than numpy's, so its products differ from
+    this function's on numpy in the last bits of ``sigma``.
     """
-    fused = getattr(f, "fused", False)
-    if fused and run is not None and not f.difference_quotient_compiled:
-        with run.compiling("numba jvp"):
-            ro = _read_only(np.ascontiguousarray(y0, dtype=float))
-            f.difference_quotient(ro, ro, ro, 1.0, np.empty(ro.size))
+    if getattr(f, "product_fused", False):
+        if run is not None and not f.difference_quotient_compiled:
+            with run.compiling("numba jvp"):
+                ro = _read_only(np.ascontiguousarray(y0, dtype=float))
+                f.difference_quotient(ro, ro, ro, np.empty(ro.size))
+
+        def fused(y, fy, v, t, out=None):
+            return f.difference_quotient(y, fy, v, np.empty(v.size) if out is None else out)
+
+        return fused
 
     def jv(y, fy, v, t, out=None):
         norm_v = math.sqrt(v.dot(v))  # np.linalg.norm's arithmetic for a flat float vector
@@ -96,8 +103,6 @@ def difference_quotient(f, run=None, y0=None):
             out[:] = 0.0
             return out
         sigma = ROOT_EPS * (1.0 + math.sqrt(y.dot(y))) / norm_v
-        if fused:
-            return f.difference_quotient(y, fy, v, sigma, np.empty(v.size) if out is None else out)
         u = np.multiply(v, sigma)
         u += y  # y + sigma v
         out = np.subtract(f(u, t), fy, out=out)
