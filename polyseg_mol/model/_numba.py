@@ -120,10 +120,16 @@ class NumbaRHS:
         return bool(self._kernel.signatures)
 
     def _state(self, phi) -> np.ndarray:
+        """``phi`` as a read-only C-ordered float64 view of the state's shape (copied only where it is not
+        such an array already): one compiled tendency serves every caller, CVODE's read-only states too."""
         phi = np.asarray(phi)
-        if not (phi.dtype == np.float64 and phi.flags.c_contiguous and phi.flags.writeable):
+        if not (phi.dtype == np.float64 and phi.flags.c_contiguous):
             phi = _array(phi)
-        return phi.reshape(self.shape)
+        phi = phi.reshape(self.shape)
+        if phi.flags.writeable:
+            phi = phi.view()
+            phi.flags.writeable = False
+        return phi
 
     def tendency_and_rate(self, phi):
         """``(dphi/dt, rate)`` of the state ``phi`` (nz, ns), as :meth:`Model.tendency_and_rate`."""
@@ -177,22 +183,15 @@ class NumbaRHS:
             self._dq(y, fy, v, out, *self._args)
         return out
 
-    @property
-    def read_only_compiled(self) -> bool:
-        """Whether :meth:`into`'s kernel for a read-only state is compiled (or loaded from the disk cache)."""
-        return any(not sig[0].mutable for sig in self._kernel.signatures)
-
     def into(self, y, out):
-        """The flat tendency of the flat float64 state ``y`` into the flat writable ``out``, with no
-        array made: for a caller that passes the same kinds of array every call (CVODE's right-hand
-        side: ``y`` read-only).  The kernel is compiled for each combination it sees."""
+        """The flat tendency of the flat state ``y`` into the flat writable float64 ``out``, with no array
+        made for it (CVODE's right-hand side)."""
         if self.empty:
             out[:] = 0.0
         elif self.parallel:
-            self._kernel(y.reshape(self.shape), out.reshape(self.shape), *self._args,
-                         self._numba.get_num_threads())
+            self._kernel(self._state(y), out.reshape(self.shape), *self._args, self._numba.get_num_threads())
         else:
-            self._kernel(y.reshape(self.shape), out.reshape(self.shape), *self._args)
+            self._kernel(self._state(y), out.reshape(self.shape), *self._args)
         return out
 
     def step(self, phi, dphi, dt, stages, out=None, dout=None, work=None):

@@ -6,7 +6,6 @@ from typing import ClassVar
 
 import numpy as np
 
-from ...linalg._banded import read_only
 from .._backend import backend_option, resolve, rhs_function
 from .._options import Choice, Integer, max_steps, nonnegative, tolerances
 from ._common import SundialsIntegrator, build_quietly
@@ -52,10 +51,7 @@ class CVODE(SundialsIntegrator):
         self.backend = resolve(self.model, requested, implicit=True)
         f = self._f = rhs_function(self.model, self.backend, run, y0)
         stats = run.stats
-        if self.backend == "numba":  # the tendency written into CVODE's vector, its read-only state as it is
-            if not f.read_only_compiled:
-                with run.compiling("numba rhs"):
-                    f.into(read_only(y0), np.empty(y0.size))
+        if self.backend == "numba":  # the tendency written into CVODE's vector
             into = f.into
 
             def rhsfn(t, y, yp):
