@@ -140,9 +140,9 @@ def test_the_fused_step_and_jacobian_vector_product_repeat_the_kernel_calls_bit_
     for chunks in (1, 2):  # one thread, and the kernel split between threads
         out = outs[chunks] = np.empty(y.size)
         if chunks == 1:
-            sigma = module.difference_quotient(y, fy, v, out, *f._args)
+            sigma = module.difference_quotient(y, fy, v, out, np.empty(y.size), *f._args)
         else:
-            sigma = module.difference_quotient_parallel(y, fy, v, out, *f._args, chunks)
+            sigma = module.difference_quotient_parallel(y, fy, v, out, np.empty(y.size), *f._args, chunks)
         assert sigma == pytest.approx(module.ROOT_EPS * (1 + np.linalg.norm(y)) / np.linalg.norm(v), rel=1e-15)
         np.testing.assert_array_equal(out, (f(v * sigma + y) - fy) / sigma)
     assert not f.parallel

@@ -171,16 +171,18 @@ class NumbaRHS:
         """Whether :meth:`difference_quotient`'s kernel is compiled (or loaded from the disk cache)."""
         return bool(self._dq.signatures)
 
-    def difference_quotient(self, y, fy, v, out):
+    def difference_quotient(self, y, fy, v, out, work=None):
         """``(f(y + sigma v) - fy) / sigma`` into ``out`` (flat float64 arrays, ``out`` writable), ``fy``
         the tendency of ``y`` and ``sigma = sqrt(eps) (1 + |y|) / |v|`` (2-norms; ``out = 0`` where
         ``v = 0``), on the kernel in one call, the norms summed there too (no BLAS call, whose threads
-        would compete with numba's); only where :attr:`product_fused`.  The kernel is compiled for each
-        combination of read-only and writable inputs it sees."""
+        would compete with numba's); only where :attr:`product_fused`.  ``work``, a flat float64 array
+        of the state's size, holds ``y + sigma v`` (made where not given).  The kernel is compiled for
+        each combination of read-only and writable inputs it sees."""
+        u = np.empty(y.size) if work is None else work
         if self.parallel:
-            self._dq(y, fy, v, out, *self._args, self._numba.get_num_threads())
+            self._dq(y, fy, v, out, u, *self._args, self._numba.get_num_threads())
         else:
-            self._dq(y, fy, v, out, *self._args)
+            self._dq(y, fy, v, out, u, *self._args)
         return out
 
     def into(self, y, out):

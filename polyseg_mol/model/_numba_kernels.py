@@ -303,10 +303,11 @@ def _squares(y, v, k0, k1):
 
 
 @jit
-def difference_quotient(y, fy, v, out, codes, C, D, dz, table, s, w, ws, wr, rho, kappa, order, inverse, wk0, wk1):
+def difference_quotient(y, fy, v, out, u, codes, C, D, dz, table, s, w, ws, wr, rho, kappa, order, inverse, wk0,
+                        wk1):
     """``(f(y + sigma v) - fy) / sigma`` into ``out``, all flat, ``fy`` the tendency of ``y``, with
     ``sigma = sqrt(eps) (1 + |y|) / |v|`` (2-norms; ``out = 0`` where ``v = 0``), in one call with the
-    tendency on the kernel; returns ``sigma``."""
+    tendency on the kernel; ``u`` is a work array of the state's size.  Returns ``sigma``."""
     ns = s.size
     nz = y.size // ns
     yy, vv = _squares(y, v, 0, y.size)
@@ -314,7 +315,6 @@ def difference_quotient(y, fy, v, out, codes, C, D, dz, table, s, w, ws, wr, rho
     if sigma == 0.0:
         out[:] = 0.0
         return sigma
-    u = np.empty(y.size)
     for k in range(y.size):
         u[k] = v[k] * sigma + y[k]
     tendency(u.reshape((nz, ns)), out.reshape((nz, ns)), codes, C, D, dz, table, s, w, ws, wr, rho, kappa, order,
@@ -325,7 +325,7 @@ def difference_quotient(y, fy, v, out, codes, C, D, dz, table, s, w, ws, wr, rho
 
 
 @numba.njit(cache=CACHE, fastmath=False, error_model="numpy", parallel=True)
-def difference_quotient_parallel(y, fy, v, out, codes, C, D, dz, table, s, w, ws, wr, rho, kappa, order,
+def difference_quotient_parallel(y, fy, v, out, u, codes, C, D, dz, table, s, w, ws, wr, rho, kappa, order,
                                  inverse, wk0, wk1, chunks):
     """:func:`difference_quotient` with the state's entries and the cells split into ``chunks`` ranges
     for numba's threads (:func:`tendency_parallel`); the norms sum the ranges' partial sums in order."""
@@ -343,7 +343,6 @@ def difference_quotient_parallel(y, fy, v, out, codes, C, D, dz, table, s, w, ws
     if sigma == 0.0:
         out[:] = 0.0
         return sigma
-    u = np.empty(n)
     for c in numba.prange(chunks):
         for k in range(c * n // chunks, (c + 1) * n // chunks):
             u[k] = v[k] * sigma + y[k]
