@@ -104,14 +104,18 @@ def solve_kernel(r, w, f, work, out):
 
 
 @jit
-def _sweep_lanes(f, work, j0, j1):
-    """The forward and backward sweeps of lanes ``j0 .. j1 - 1`` in ``work``, whose rows ``2 .. nz + 1``
-    hold the right-hand sides on entry and the solutions on return."""
-    nz = f.shape[0] - 2
+def _sweep_lanes(r, f, work, j0, j1):
+    """The forward and backward sweeps of lanes ``j0 .. j1 - 1`` into ``work``'s rows ``2 .. nz + 1``: the
+    right-hand sides of the classes read from ``r``, the cell-sum lane's from ``work`` (column ``ns``)."""
+    nz, ns = f.shape[0] - 2, f.shape[2] - 1
+    j1c = min(j1, ns)
     for i in range(nz):
         fi, ym1, ym2, y = f[i + 2], work[i + 1], work[i], work[i + 2]
-        for j in range(j0, j1):
-            y[j] = y[j] - fi[0, j] * ym1[j] - fi[1, j] * ym2[j]
+        ri = r[i * ns:(i + 1) * ns]
+        for j in range(j0, j1c):
+            y[j] = ri[j] - fi[0, j] * ym1[j] - fi[1, j] * ym2[j]
+        if j1 > ns:
+            y[ns] = y[ns] - fi[0, ns] * ym1[ns] - fi[1, ns] * ym2[ns]
     for i in range(nz - 1, -1, -1):
         fi, xp1, xp2, x = f[i + 2], work[i + 3], work[i + 4], work[i + 2]
         for j in range(j0, j1):
@@ -120,9 +124,9 @@ def _sweep_lanes(f, work, j0, j1):
 
 @parallel_jit
 def solve_kernel_parallel(r, w, f, work, out, chunks):
-    """:func:`solve_kernel` with the lanes split into ``chunks`` ranges for numba's threads: the cells'
-    right-hand sides and sums, the sweeps of each range of lanes, and the shifted rows are three passes,
-    each split between the threads (the same operations on each entry)."""
+    """:func:`solve_kernel` with the work split into ``chunks`` ranges for numba's threads: the cells'
+    sums, the sweeps of each range of lanes, and the shifted rows are three passes, each split between
+    the threads (the same operations on each entry)."""
     nz, lanes = f.shape[0] - 2, f.shape[2]
     ns = lanes - 1
     wsum = 0.0
@@ -132,12 +136,9 @@ def solve_kernel_parallel(r, w, f, work, out, chunks):
     work[nz + 2:] = 0.0
     for c in numba.prange(chunks):
         for i in range(c * nz // chunks, (c + 1) * nz // chunks):
-            ri, y = r[i * ns:(i + 1) * ns], work[i + 2]
-            for j in range(ns):
-                y[j] = ri[j]
-            y[ns] = wdot(w, ri, ns)
+            work[i + 2, ns] = wdot(w, r[i * ns:(i + 1) * ns], ns)
     for c in numba.prange(chunks):
-        _sweep_lanes(f, work, c * lanes // chunks, (c + 1) * lanes // chunks)
+        _sweep_lanes(r, f, work, c * lanes // chunks, (c + 1) * lanes // chunks)
     for c in numba.prange(chunks):
         for i in range(c * nz // chunks, (c + 1) * nz // chunks):
             x = work[i + 2]
