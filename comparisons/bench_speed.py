@@ -18,7 +18,8 @@ tolerances are those that reach max |phi - ref| <= 1e-5 there):
 ``bdf``     scipy-bdf, rtol 5.6e-6, atol 5.6e-9
 ``ssprk3``  tvd-ssprk3 at cfl 1, its default backend
 ``big``     cvode-gmres, nz = 2000, ns = 500 (N = 1e6), rtol 1e-5, atol 1e-8, t in [0, 25]:
-            ``first`` only, with the process's peak memory (``--big``)
+            ``first`` only, with the process's peak memory (``--big``); this checkout once more
+            with an empty compiled-program cache (what the first run on a machine pays)
 ``scaling`` cvode-gmres at rtol 1e-5 on the paper scene's physics, N = 1e3 ... 1e6
             (this checkout only, ``first``): the log-log slope of wall time against N
             (``--scaling``)
@@ -37,6 +38,7 @@ import math
 import os
 import subprocess
 import sys
+import tempfile
 import textwrap
 from pathlib import Path
 
@@ -72,9 +74,13 @@ BIG = (2000, 500, "cvode-gmres", {"rtol": 1e-5, "atol": 1e-8}, 25.0)
 SCALING = [(100, 10), (250, 40), (1000, 100), (2000, 500)]
 
 
-def run(checkout: Path, case, again=True, timeout=900.0) -> dict:
-    """One case in a fresh process importing the package from ``checkout``."""
+def run(checkout: Path, case, again=True, timeout=900.0, cache_dir=None) -> dict:
+    """One case in a fresh process importing the package from ``checkout`` (with the compiled-program
+    cache in ``cache_dir`` where given)."""
     env = dict(os.environ, PYTHONPATH=str(checkout))
+    if cache_dir is not None:
+        env["POLYSEG_CACHE_DIR"] = str(cache_dir)
+        env.pop("NUMBA_CACHE_DIR", None)
     done = subprocess.run([sys.executable, "-c", CHILD, json.dumps([*case, again])], capture_output=True,
                           text=True, env=env, timeout=timeout, cwd=checkout)
     if done.returncode != 0:
@@ -128,6 +134,10 @@ def main(argv=None):
             print(f"N = 1e6 {side:9s}: " + (r["error"] if "error" in r else
                   f"{r['first']:.1f} s end to end (import and compilation included), peak {r['peak_mb']:.0f} MB, "
                   f"{r['steps']} steps"))
+        with tempfile.TemporaryDirectory() as cold:  # this checkout's first run on a machine: nothing cached
+            r = run(HERE, BIG, again=False, timeout=1800.0, cache_dir=cold)
+            print("N = 1e6 now, empty cache: " + (r["error"] if "error" in r else
+                  f"{r['first']:.1f} s end to end (every kernel compiled), peak {r['peak_mb']:.0f} MB"))
     if args.scaling:
         points = []
         for nz, ns in SCALING:
