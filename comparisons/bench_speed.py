@@ -18,7 +18,8 @@ tolerances are those that reach max |phi - ref| <= 1e-5 there):
 ``bdf``     scipy-bdf, rtol 5.6e-6, atol 5.6e-9
 ``ssprk3``  tvd-ssprk3 at cfl 1, its default backend
 ``big``     cvode-gmres, nz = 2000, ns = 500 (N = 1e6), rtol 1e-5, atol 1e-8, t in [0, 25]:
-            ``first`` only, with the process's peak memory (``--big``); this checkout once more
+            ``first`` only, the minimum over the rounds, with the process's peak memory (``--big``);
+            this checkout once more
             with an empty compiled-program cache (what the first run on a machine pays)
 ``scaling`` cvode-gmres at rtol 1e-5 on the paper scene's physics, N = 1e3 ... 1e6
             (this checkout only, ``first``): the log-log slope of wall time against N
@@ -104,7 +105,7 @@ def main(argv=None):
     parser.add_argument("--baseline", type=Path, required=True, help="a checkout of the earlier commit")
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--cases", default=",".join(CASES), help="comma-separated: " + ", ".join(CASES))
-    parser.add_argument("--big", action="store_true", help="also N = 1e6 (one round each)")
+    parser.add_argument("--big", action="store_true", help="also N = 1e6 (--rounds rounds each)")
     parser.add_argument("--scaling", action="store_true", help="also the cost against N (this checkout)")
     args = parser.parse_args(argv)
     names = [c for c in args.cases.split(",") if c]
@@ -129,11 +130,17 @@ def main(argv=None):
         print(f"now: scipy-bdf / cvode-gmres on numba, compile-free: "
               f"{best(records['bdf', 'now'], 'again') / best(records['gmres-numba', 'now'], 'again'):.1f}x")
     if args.big:
-        for side, checkout in sides.items():
-            r = run(checkout, BIG, again=False, timeout=1800.0)
-            print(f"N = 1e6 {side:9s}: " + (r["error"] if "error" in r else
-                  f"{r['first']:.1f} s end to end (import and compilation included), peak {r['peak_mb']:.0f} MB, "
-                  f"{r['steps']} steps"))
+        big = {side: [] for side in sides}
+        for _ in range(args.rounds):
+            for side, checkout in sides.items():
+                big[side].append(run(checkout, BIG, again=False, timeout=1800.0))
+        for side, runs in big.items():
+            done = [r for r in runs if "error" not in r]
+            each = ", ".join(f"{r['first']:.1f}" for r in done)
+            print(f"N = 1e6 {side:9s}: " + (runs[-1]["error"] if not done else
+                  f"{best(done, 'first'):.1f} s end to end (import and compilation included; "
+                  f"{each} s in the {len(done)} rounds), "
+                  f"peak {max(r['peak_mb'] for r in done):.0f} MB, {best(done, 'steps'):.0f} steps"))
         with tempfile.TemporaryDirectory() as cold:  # this checkout's first run on a machine: nothing cached
             r = run(HERE, BIG, again=False, timeout=1800.0, cache_dir=cold)
             print("N = 1e6 now, empty cache: " + (r["error"] if "error" in r else
