@@ -73,13 +73,8 @@ def wdot(a, b, n):
 
 
 @jit
-def solve_kernel(r, w, f, work, out):
-    """Solve every lane of ``f``'s system for the flat ``r`` (``k = i*ns + j``) into the flat ``out``.
-
-    Lane ``ns`` (the last) solves for the cell sums ``sum_j w_j r_ij``, and
-    each row of the result is shifted so that its ``w``-sum is that lane's
-    solution (the cell-sum correction of the preconditioner).
-    """
+def _prepare(w, f, work):
+    """``(nz, lanes, ns, sum_j w_j)`` of a solve, and ``work``'s two zero rows at either end."""
     nz, lanes = f.shape[0] - 2, f.shape[2]
     ns = lanes - 1
     wsum = 0.0
@@ -87,6 +82,18 @@ def solve_kernel(r, w, f, work, out):
         wsum += w[j]
     work[:2] = 0.0
     work[nz + 2:] = 0.0
+    return nz, lanes, ns, wsum
+
+
+@jit
+def solve_kernel(r, w, f, work, out):
+    """Solve every lane of ``f``'s system for the flat ``r`` (``k = i*ns + j``) into the flat ``out``.
+
+    Lane ``ns`` (the last) solves for the cell sums ``sum_j w_j r_ij``, and
+    each row of the result is shifted so that its ``w``-sum is that lane's
+    solution (the cell-sum correction of the preconditioner).
+    """
+    nz, lanes, ns, wsum = _prepare(w, f, work)
     for i in range(nz):
         fi, ym1, ym2, y = f[i + 2], work[i + 1], work[i], work[i + 2]
         ri = r[i * ns:(i + 1) * ns]
@@ -127,13 +134,7 @@ def solve_kernel_parallel(r, w, f, work, out, chunks):
     """:func:`solve_kernel` with the work split into ``chunks`` ranges for numba's threads: the cells'
     sums, the sweeps of each range of lanes, and the shifted rows are three passes, each split between
     the threads (the same operations on each entry)."""
-    nz, lanes = f.shape[0] - 2, f.shape[2]
-    ns = lanes - 1
-    wsum = 0.0
-    for j in range(ns):
-        wsum += w[j]
-    work[:2] = 0.0
-    work[nz + 2:] = 0.0
+    nz, lanes, ns, wsum = _prepare(w, f, work)
     for c in numba.prange(chunks):
         for i in range(c * nz // chunks, (c + 1) * nz // chunks):
             work[i + 2, ns] = wdot(w, r[i * ns:(i + 1) * ns], ns)
