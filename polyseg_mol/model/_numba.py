@@ -157,7 +157,7 @@ class NumbaRHS:
 
     @property
     def fused(self) -> bool:
-        """Whether :meth:`step` and :meth:`difference_quotient` serve this model (one thread, a term)."""
+        """Whether :meth:`step` serves this model (one thread, a term)."""
         return not (self.parallel or self.empty)
 
     @property
