@@ -15,8 +15,8 @@ import functools
 
 import numpy as np
 
+from ..model import _numba
 from ..model._jax import compiled, jax_modules
-from ..model._numba import PARALLEL_FROM_UNKNOWNS
 from ..model._numba import installed as numba_installed
 from ..model._operators import divergence
 from . import _banded as banded
@@ -108,7 +108,7 @@ class SeparablePreconditioner:
         if self.compiled_loops:
             self._lu = np.empty((self.nz + 2, banded.FACTOR_ROWS, self.ns + 1))  # numba_factor's
             self._work = np.empty((self.nz + 4, self.ns + 1))  # numba_solve's scratch
-            if n >= PARALLEL_FROM_UNKNOWNS:
+            if n >= _numba.PARALLEL_FROM_UNKNOWNS:  # the RHS kernel's switch, read at each set-up
                 import numba
 
                 self.chunks = numba.get_num_threads()

@@ -37,7 +37,10 @@ log = logging.getLogger(__name__)
 #: Threads pay only where a call's work dwarfs waking them, and only on cores that are free: on a machine
 #: whose cores are all busy a call waits for the scheduler to run its other threads and is several times
 #: slower than on one thread (set NUMBA_NUM_THREADS=1 there).  Serial and split kernels give the same
-#: numbers.  comparisons/bench_kernels.py times the kernel a model gets.
+#: numbers.  comparisons/bench_kernels.py times the kernel a model gets, comparisons/bench_threads.py whole
+#: solves on either side of this switch (which also splits cvode-gmres's product and preconditioner solve):
+#: on this project's shared 2-core machine threads won or lost by up to 20 % from run to run at 40 000 and
+#: 100 000 unknowns, and saved about a fifth of a cvode-gmres solve at 1e6 (docs/performance.md)
 PARALLEL_FROM_UNKNOWNS = 200_000
 
 
