@@ -164,11 +164,17 @@ def numba_solve(factors, r, w, work=None, out=None, chunks=1):
     r, w = read_only(r), read_only(w)
     if r.shape != (n,) or w.shape != (lanes - 1,):
         raise ValueError(f"r, w: shapes {r.shape}, {w.shape}; the factors need ({n},), ({lanes - 1},)")
-    if chunks > 1:
-        numba_kernels()[2](r, w, factors, work, out, chunks)
-    else:
-        numba_kernels()[1](r, w, factors, work, out)
+    numba_solver(chunks)(r, w, factors, work, out)
     return out
+
+
+def numba_solver(chunks: int = 1):
+    """The compiled solve ``(r, w, factors, work, out)`` behind :func:`numba_solve`, without its checks: the
+    serial kernel, or with ``chunks > 1`` the one split into that many ranges for numba's threads."""
+    _, serial, parallel = numba_kernels()
+    if chunks > 1:
+        return lambda r, w, factors, work, out: parallel(r, w, factors, work, out, chunks)
+    return serial
 
 
 def _checked(a, shape, name):

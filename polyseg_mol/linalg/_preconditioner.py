@@ -221,14 +221,7 @@ class SeparablePreconditioner:
         so that the compiled loops are called without checking them again."""
         if not self.compiled_loops:
             return lambda rvec, out: self.solve(rvec, out=out)
-        w, work, chunks = banded.read_only(self._w), self._work, self.chunks
-        if chunks > 1:
-            parallel = banded.numba_kernels()[2]
-
-            def kernel(rvec, w, factors, work, out):
-                parallel(rvec, w, factors, work, out, chunks)
-        else:
-            kernel = banded.numba_kernels()[1]
+        kernel, w, work = banded.numba_solver(self.chunks), banded.read_only(self._w), self._work
 
         def solve(rvec, out):
             if self._pivoted is None:

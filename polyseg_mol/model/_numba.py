@@ -141,11 +141,14 @@ class NumbaRHS:
         if self.empty:
             out[:] = 0.0
             return out, 0.0
+        return out, self._rate(self._tendency_into(phi, out))
+
+    def _tendency_into(self, phi, out):
+        """The kernel's tendency of the state view ``phi`` into ``out`` (nz, ns), on numba's threads where
+        :attr:`parallel`; the largest ``|v|``."""
         if self.parallel:
-            vmax = self._kernel(phi, out, *self._args, self._numba.get_num_threads())
-        else:
-            vmax = self._kernel(phi, out, *self._args)
-        return out, self._rate(vmax)
+            return self._kernel(phi, out, *self._args, self._numba.get_num_threads())
+        return self._kernel(phi, out, *self._args)
 
     def _rate(self, vmax):
         rate = 0.0
@@ -193,10 +196,8 @@ class NumbaRHS:
         made for it (CVODE's right-hand side)."""
         if self.empty:
             out[:] = 0.0
-        elif self.parallel:
-            self._kernel(self._state(y), out.reshape(self.shape), *self._args, self._numba.get_num_threads())
         else:
-            self._kernel(self._state(y), out.reshape(self.shape), *self._args)
+            self._tendency_into(self._state(y), out.reshape(self.shape))
         return out
 
     def step(self, phi, dphi, dt, stages, out=None, dout=None, work=None):

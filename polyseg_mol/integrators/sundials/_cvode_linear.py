@@ -90,12 +90,10 @@ def difference_quotient(f, run=None, y0=None):
                 ro = _read_only(np.ascontiguousarray(y0, dtype=float))
                 f.difference_quotient(ro, ro, ro, np.empty(ro.size))
 
-        work = []  # y + sigma v, one array for the run's products
+        work = None if y0 is None else np.empty(np.size(y0))  # y + sigma v, one array for the run's products
 
         def fused(y, fy, v, t, out=None):
-            if not work:
-                work.append(np.empty(v.size))
-            return f.difference_quotient(y, fy, v, np.empty(v.size) if out is None else out, work[0])
+            return f.difference_quotient(y, fy, v, np.empty(v.size) if out is None else out, work)
 
         return fused
 
